@@ -1,0 +1,63 @@
+# The README's commands. Everything they need is installed here, idempotently:
+#   make demo   run the main job on the embedded defaults
+#   make test   lints, Rust tests and the whole Python suite
+#   make bench  the benchmarks in bench/, each beside its peer
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+.DEFAULT_GOAL := help
+
+PYTHON ?= python3.11
+VENV   := .venv
+PY     := $(VENV)/bin/python
+PIP    := $(PY) -m pip --disable-pip-version-check -q
+STAMPS := $(VENV)/.stamps
+SOURCES := $(shell find python crates -type f -not -path '*/__pycache__/*' -not -name '*.so' 2>/dev/null) \
+           Cargo.toml Cargo.lock pyproject.toml README.md
+
+.PHONY: help demo test bench lint install dev clean
+help:
+	@echo "make demo   - run the demo (workspaces of the paper's two subjects) into out/demo"
+	@echo "make test   - lints, cargo tests, the Python test suite"
+	@echo "make bench  - benchmarks beside their peers (figures in docs/performance.md)"
+
+$(PY):
+	$(PYTHON) -m venv $(VENV)
+	$(PIP) install --upgrade pip
+
+# Dependencies: only when pyproject.toml changes (read from it, so there is one list).
+$(STAMPS)/deps: pyproject.toml | $(PY)
+	@mkdir -p $(STAMPS)
+	$(PIP) install "maturin>=1.5,<2" $$($(PY) tools/deps.py pyproject.toml test)
+	@touch $@
+
+$(STAMPS)/bench-deps: pyproject.toml $(STAMPS)/deps
+	$(PIP) install $$($(PY) tools/deps.py pyproject.toml bench)
+	@touch $@
+
+# The package itself, installed as a user installs it (pip install .), rebuilt when a source
+# changes. Cargo's target/ is reused, so a rebuild is incremental.
+$(STAMPS)/install: $(SOURCES) $(STAMPS)/deps
+	$(PIP) install --no-deps --no-build-isolation --force-reinstall .
+	@touch $@
+
+install: $(STAMPS)/install
+
+demo: install
+	$(VENV)/bin/rehabarm demo --out out/demo
+
+lint: $(STAMPS)/deps
+	$(VENV)/bin/ruff check python tests bench tools
+	$(VENV)/bin/ruff format --check python tests bench tools
+	cargo fmt --all --check
+	cargo clippy --workspace --all-targets --quiet -- -D warnings
+
+test: lint install
+	cargo test --workspace --quiet
+	cd tests && ../$(PY) -m mypy.stubtest rehabarm._core --allowlist ../tools/stubtest-allowlist.txt
+	$(PY) -m pytest
+
+bench: install $(STAMPS)/bench-deps
+	$(PY) bench/bench_workspace.py
+
+clean:
+	rm -rf $(VENV) target out

@@ -1,0 +1,31 @@
+//! Real-time core of rehabarm.
+//!
+//! Everything that runs every control tick lives here, in plain Rust with no Python: geometry on
+//! the workspace boundary, the repulsive field, the admittance law, the safety supervisor, device
+//! I/O and the loop. `crates/rehabarm-py` is the only crate that knows pyo3; it exposes this crate
+//! to Python as `rehabarm._core`.
+//!
+//! At this stage the crate carries only its identity, which the Python package checks at import
+//! so that a stale compiled extension is never used with newer Python code.
+
+/// Version of this crate, identical to the Python package version (one workspace version).
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
+/// Version of the real-time core, e.g. `"0.1.0"`.
+///
+/// Real-time safe: returns a static string.
+pub fn version() -> &'static str {
+    VERSION
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn version_is_semver() {
+        let parts: Vec<&str> = version().split('.').collect();
+        assert_eq!(parts.len(), 3, "version {:?} is not MAJOR.MINOR.PATCH", version());
+        assert!(parts.iter().all(|p| p.parse::<u32>().is_ok()));
+    }
+}

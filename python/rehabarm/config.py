@@ -1,0 +1,180 @@
+"""Configuration declared once: pydantic models loaded from TOML, validated at the edge.
+
+Every configuration model of rehabarm derives from :class:`ConfigModel`: unknown keys are
+refused, values are strict (no silent coercion of a string into a number), NaN and infinity are
+refused, and every bounded field states its unit and its allowed range. A bad value fails at load
+with a :class:`~rehabarm.errors.ConfigError` that names the file, the line (where it can be
+found), the field, the value and what was expected.
+"""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, Self, TypeVar
+
+from pydantic import AfterValidator, BaseModel, ConfigDict, ValidationError
+
+from rehabarm.errors import ConfigError
+
+__all__ = ["ConfigModel", "Range", "load_toml", "range_within", "within"]
+
+M = TypeVar("M", bound="ConfigModel")
+
+
+class ConfigModel(BaseModel):
+    """Base of all configuration models: immutable, strict, no unknown keys."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any], source: str = "<dict>") -> Self:
+        """Validate a mapping (a parsed TOML document, or a dict built in code)."""
+        try:
+            return cls.model_validate(dict(data))
+        except ValidationError as exc:
+            raise _config_error(cls, exc, source, text=None) from None
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> Self:
+        """Load and validate a TOML file; errors name the file, line and field."""
+        path = Path(path)
+        text = _read(path)
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(str(path), "", None, f"not valid TOML ({exc})") from None
+        try:
+            return cls.model_validate(data)
+        except ValidationError as exc:
+            raise _config_error(cls, exc, str(path), text=text) from None
+
+
+def load_toml(cls: type[M], path: str | Path) -> M:
+    """Load the TOML file at `path` as configuration model `cls`."""
+    return cls.from_toml(path)
+
+
+def _fmt(x: float) -> str:
+    return f"{x:g}"
+
+
+def within(lo: float, hi: float, unit: str) -> AfterValidator:
+    """Validator: a scalar must lie in ``[lo, hi]`` (in `unit`); the range is in every error.
+
+    Use as ``height_mm: Annotated[float, within(1000, 2300, "mm")] = Field(...)``. ``None``
+    (an optional field left unset) passes through.
+    """
+
+    def check(x: float | None) -> float | None:
+        if x is None:
+            return None
+        if not (lo <= x <= hi):  # also refuses NaN
+            raise ValueError(f"expected {_fmt(lo)} <= value <= {_fmt(hi)} ({unit})")
+        return float(x)
+
+    return AfterValidator(check)
+
+
+def range_within(lo: float, hi: float, unit: str) -> AfterValidator:
+    """Validator: a ``[min, max]`` pair must satisfy ``lo <= min <= max <= hi`` (in `unit`)."""
+
+    def check(pair: tuple[float, float]) -> tuple[float, float]:
+        a, b = float(pair[0]), float(pair[1])
+        if a > b:
+            raise ValueError(f"min {_fmt(a)} > max {_fmt(b)}: expected [min, max] with min <= max")
+        if a < lo or b > hi:
+            raise ValueError(f"expected {_fmt(lo)} <= min <= max <= {_fmt(hi)} ({unit})")
+        return (a, b)
+
+    return AfterValidator(check)
+
+
+#: A ``[min, max]`` pair of floats, as TOML writes it (``[-60, 180]``).
+Range = tuple[float, float]
+
+
+# --- error mapping -------------------------------------------------------------------------
+
+_UNIT_SUFFIXES = ("_mm", "_m", "_deg", "_rad", "_s", "_hz", "_n", "_mm_s")
+
+
+def _read(path: Path) -> str:
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(str(path), "", None, "file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(str(path), "", None, f"cannot be read ({exc})") from None
+
+
+def _model_at(cls: type[BaseModel], loc: tuple[Any, ...]) -> type[BaseModel] | None:
+    """The model class that holds the last key of `loc` (skipping mapping keys)."""
+    model: Any = cls
+    for key in loc[:-1]:
+        if isinstance(model, type) and issubclass(model, BaseModel) and key in model.model_fields:
+            model = model.model_fields[key].annotation
+        elif hasattr(model, "__args__"):  # dict[str, Model]: skip the mapping key
+            args = [a for a in model.__args__ if isinstance(a, type) and issubclass(a, BaseModel)]
+            model = args[0] if args else None
+        else:
+            return None
+    return model if isinstance(model, type) and issubclass(model, BaseModel) else None
+
+
+def _expected(cls: type[BaseModel], err: Mapping[str, Any]) -> str:
+    loc = tuple(err["loc"])
+    kind = err["type"]
+    if kind == "extra_forbidden":
+        owner = _model_at(cls, loc)
+        known = sorted(owner.model_fields) if owner else []
+        key = str(loc[-1])
+        with_unit = [k for k in known if k.startswith(key + "_") and k.endswith(_UNIT_SUFFIXES)]
+        if with_unit:
+            return f"unknown key (missing unit?): did you mean {with_unit[0]!r}?"
+        return "unknown key; expected one of: " + ", ".join(known)
+    if kind == "missing":
+        return "required field is missing"
+    msg = str(err["msg"])
+    return msg.removeprefix("Value error, ")
+
+
+_KEY_RE = re.compile(r"""^\s*("?)([A-Za-z0-9_\-]+)\1\s*=""")
+_TABLE_RE = re.compile(r"^\s*\[+\s*([^\]]+?)\s*\]+")
+
+
+def _line_of(text: str, loc: tuple[Any, ...]) -> int | None:
+    """Best-effort 1-based line of the key at `loc` in a TOML text (None if not found)."""
+    keys = [str(k) for k in loc if not isinstance(k, int)]
+    if not keys:
+        return None
+    table: list[str] = []
+    for number, line in enumerate(text.splitlines(), start=1):
+        header = _TABLE_RE.match(line)
+        if header:
+            table = [p.strip().strip('"') for p in header.group(1).split(".")]
+            continue
+        key = _KEY_RE.match(line)
+        if key and table + [key.group(2)] == keys[: len(table) + 1] and len(table) < len(keys):
+            return number
+    return None
+
+
+def _config_error(
+    cls: type[BaseModel], exc: ValidationError, source: str, text: str | None
+) -> ConfigError:
+    errors = exc.errors(include_url=False)
+    first = errors[0]
+    loc = tuple(first["loc"])
+    field = ".".join(str(p) for p in loc)
+    value = None if first["type"] in ("missing", "extra_forbidden") else first.get("input")
+    if first["type"] == "extra_forbidden":
+        value = None
+    expected = _expected(cls, first)
+    if len(errors) > 1:
+        expected += f" (and {len(errors) - 1} more error{'s' if len(errors) > 2 else ''})"
+    line = _line_of(text, loc) if text is not None else None
+    where = f"{source}:{line}" if line is not None else source
+    return ConfigError(where, field, value, expected, details=tuple(errors))
