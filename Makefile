@@ -37,7 +37,7 @@ $(STAMPS)/bench-deps: pyproject.toml $(STAMPS)/deps
 # The package itself, installed as a user installs it (pip install .), rebuilt when a source
 # changes. Cargo's target/ is reused, so a rebuild is incremental.
 $(STAMPS)/install: $(SOURCES) $(STAMPS)/deps
-	$(PIP) install --no-deps --no-build-isolation --force-reinstall .
+	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(PIP) install --no-deps --no-build-isolation --force-reinstall .
 	@touch $@
 
 install: $(STAMPS)/install
@@ -53,7 +53,7 @@ lint: $(STAMPS)/deps
 
 test: lint install
 	cargo test --workspace --quiet
-	cd tests && ../$(PY) -m mypy.stubtest rehabarm._core --allowlist ../tools/stubtest-allowlist.txt
+	cd tests && ../$(PY) -m mypy.stubtest rehabarm._core
 	$(PY) -m pytest
 
 bench: install $(STAMPS)/bench-deps

@@ -12,10 +12,11 @@ from __future__ import annotations
 import re
 import tomllib
 from collections.abc import Mapping
+from contextvars import ContextVar
 from pathlib import Path
-from typing import Any, Self, TypeVar
+from typing import Annotated, Any, Self, TypeVar
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, ValidationError
+from pydantic import AfterValidator, BaseModel, ConfigDict, Strict, ValidationError
 
 from rehabarm.errors import ConfigError
 
@@ -24,18 +25,37 @@ __all__ = ["ConfigModel", "Range", "load_toml", "range_within", "within"]
 M = TypeVar("M", bound="ConfigModel")
 
 
+# Where the model being validated came from, and how deep in nested models validation is: the
+# outermost model turns pydantic's ValidationError into one ConfigError that names the source.
+_SOURCE: ContextVar[tuple[str, str | None]] = ContextVar("config_source", default=("", None))
+_DEPTH: ContextVar[int] = ContextVar("config_depth", default=0)
+
+
 class ConfigModel(BaseModel):
-    """Base of all configuration models: immutable, strict, no unknown keys."""
+    """Base of all configuration models: immutable, strict, no unknown keys.
+
+    Constructing one in code (``Subject(height_mm=3000)``), from a mapping or from a TOML file
+    raises :class:`~rehabarm.errors.ConfigError` on a bad value, never pydantic's own error.
+    """
 
     model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
+
+    def __init__(self, **data: Any) -> None:
+        depth = _DEPTH.set(_DEPTH.get() + 1)
+        try:
+            super().__init__(**data)
+        except ValidationError as exc:
+            if _DEPTH.get() > 1:  # a nested model: the outermost one reports
+                raise
+            source, text = _SOURCE.get()
+            raise _config_error(type(self), exc, source or type(self).__name__, text) from None
+        finally:
+            _DEPTH.reset(depth)
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], source: str = "<dict>") -> Self:
         """Validate a mapping (a parsed TOML document, or a dict built in code)."""
-        try:
-            return cls.model_validate(dict(data))
-        except ValidationError as exc:
-            raise _config_error(cls, exc, source, text=None) from None
+        return cls._validate(dict(data), source, None)
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Self:
@@ -46,10 +66,15 @@ class ConfigModel(BaseModel):
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(str(path), "", None, f"not valid TOML ({exc})") from None
+        return cls._validate(data, str(path), text)
+
+    @classmethod
+    def _validate(cls, data: dict[str, Any], source: str, text: str | None) -> Self:
+        token = _SOURCE.set((source, text))
         try:
-            return cls.model_validate(data)
-        except ValidationError as exc:
-            raise _config_error(cls, exc, str(path), text=text) from None
+            return cls(**data)
+        finally:
+            _SOURCE.reset(token)
 
 
 def load_toml(cls: type[M], path: str | Path) -> M:
@@ -92,8 +117,9 @@ def range_within(lo: float, hi: float, unit: str) -> AfterValidator:
     return AfterValidator(check)
 
 
-#: A ``[min, max]`` pair of floats, as TOML writes it (``[-60, 180]``).
-Range = tuple[float, float]
+_StrictFloat = Annotated[float, Strict()]
+#: A ``[min, max]`` pair of floats, as TOML writes it (``[-60, 180]``: a list is accepted).
+Range = Annotated[tuple[_StrictFloat, _StrictFloat], Strict(False)]
 
 
 # --- error mapping -------------------------------------------------------------------------
@@ -131,9 +157,12 @@ def _expected(cls: type[BaseModel], err: Mapping[str, Any]) -> str:
         owner = _model_at(cls, loc)
         known = sorted(owner.model_fields) if owner else []
         key = str(loc[-1])
-        with_unit = [k for k in known if k.startswith(key + "_") and k.endswith(_UNIT_SUFFIXES)]
+        with_unit = [k for k in known if k in {key + suffix for suffix in _UNIT_SUFFIXES}]
         if with_unit:
-            return f"unknown key (missing unit?): did you mean {with_unit[0]!r}?"
+            return f"unknown key: missing unit? did you mean {with_unit[0]!r}?"
+        similar = [k for k in known if k.startswith(key + "_")]
+        if similar:
+            return f"unknown key: did you mean {similar[0]!r}?"
         return "unknown key; expected one of: " + ", ".join(known)
     if kind == "missing":
         return "required field is missing"
@@ -157,7 +186,7 @@ def _line_of(text: str, loc: tuple[Any, ...]) -> int | None:
             table = [p.strip().strip('"') for p in header.group(1).split(".")]
             continue
         key = _KEY_RE.match(line)
-        if key and table + [key.group(2)] == keys[: len(table) + 1] and len(table) < len(keys):
+        if key and [*table, key.group(2)] == keys[: len(table) + 1] and len(table) < len(keys):
             return number
     return None
 
@@ -165,13 +194,14 @@ def _line_of(text: str, loc: tuple[Any, ...]) -> int | None:
 def _config_error(
     cls: type[BaseModel], exc: ValidationError, source: str, text: str | None
 ) -> ConfigError:
-    errors = exc.errors(include_url=False)
+    # an unknown key first: "height = 1765" is both an unknown key and a missing height_mm,
+    # and the hint about the unit is the useful message
+    errors = sorted(exc.errors(include_url=False), key=lambda e: e["type"] != "extra_forbidden")
     first = errors[0]
     loc = tuple(first["loc"])
     field = ".".join(str(p) for p in loc)
-    value = None if first["type"] in ("missing", "extra_forbidden") else first.get("input")
-    if first["type"] == "extra_forbidden":
-        value = None
+    whole = not loc  # a check across fields names them in its message
+    value = None if whole or first["type"] in ("missing", "extra_forbidden") else first["input"]
     expected = _expected(cls, first)
     if len(errors) > 1:
         expected += f" (and {len(errors) - 1} more error{'s' if len(errors) > 2 else ''})"

@@ -114,8 +114,7 @@ class DHChain:
         arr = np.atleast_2d(arr)
         if arr.ndim != 2 or arr.shape[1] != self.n_joints:
             raise InputError(
-                f"q: expected shape (N, {self.n_joints}) or ({self.n_joints},), got "
-                f"{np.shape(q)}"
+                f"q: expected shape (N, {self.n_joints}) or ({self.n_joints},), got {np.shape(q)}"
             )
         if not np.all(np.isfinite(arr)):
             raise InputError("q: expected finite joint angles (found NaN or infinity)")
@@ -225,7 +224,7 @@ class DHChain:
 
     def within_limits(self, q: ArrayLike) -> NDArray[np.bool_]:
         """True for each configuration inside `qlim` (all True without limits), shape (N,)."""
-        arr, single = self._check_q(q)
+        arr, _ = self._check_q(q)
         if self.qlim is None:
             ok = np.ones(arr.shape[0], dtype=bool)
         else:

@@ -14,9 +14,10 @@ device frame. :func:`build_workspace` makes one:
    section (:func:`reach_region`), which fills in its slowly-sampled edge.
 3. **Boundary**: mark the section points on an occupancy grid of ``resolution_mm`` cells, close
    one-cell gaps, fill holes, keep the largest connected region, trace its contour (marching
-   squares, scikit-image), then offset it inwards by one cell. The grid marks whole cells, so its
-   contour lies up to one cell beyond the sampled points; the inward offset makes the boundary
-   conservative: it lies inside the sampled reachable region, within one cell of its edge.
+   squares, scikit-image, on the region blurred by one cell so that the contour is smooth rather
+   than a staircase of cells), then offset it inwards by one cell. The grid marks whole cells,
+   so its contour lies up to one cell beyond the sampled points; the inward offset makes the
+   boundary conservative: it lies inside the sampled reachable region, within a cell of its edge.
 4. **Travel**: intersect with the handle's travel rectangle (shapely).
 
 Inside, everything is in metres; ``*_mm`` properties and the JSON file speak millimetres. The
@@ -52,8 +53,8 @@ __all__ = [
     "build_workspace",
     "build_workspaces",
     "load_workspaces",
-    "save_workspaces",
     "reach_region",
+    "save_workspaces",
     "section_points",
     "workspaces_document",
 ]
@@ -220,7 +221,7 @@ def load_workspaces(path: str | Path) -> dict[Side, Workspace]:
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise WorkspaceError(f"{path}: not a workspace JSON document ({exc})") from None
     if not isinstance(doc, dict) or doc.get("frame") != "device":
-        raise WorkspaceError(f"{path}: expected a JSON object with \"frame\": \"device\"")
+        raise WorkspaceError(f'{path}: expected a JSON object with "frame": "device"')
     out: dict[Side, Workspace] = {}
     for side in SIDES:
         if side in doc:
@@ -339,10 +340,13 @@ class _Grid:
         return labels == (1 + int(np.argmax(sizes)))
 
     def polygon(self, region: NDArray[np.bool_]) -> Polygon:
-        """Contour of a hole-free region (marching squares) as a polygon [m]."""
+        """Contour of a hole-free region (marching squares, smoothed) as a polygon [m]."""
         if not region.any():
             return Polygon()
-        ring = max(measure.find_contours(region.astype(float), 0.5), key=len)
+        # a Gaussian blur of one cell keeps the 0.5 level on straight edges and turns the
+        # staircase of the cells into a smooth sub-cell contour
+        smooth = ndimage.gaussian_filter(region.astype(float), sigma=1.0, mode="constant")
+        ring = max(measure.find_contours(smooth, 0.5), key=len)
         xy = np.column_stack(
             [self.x0 + (ring[:, 0] - 0.5) * self.res, self.y0 + (ring[:, 1] - 0.5) * self.res]
         )

@@ -25,7 +25,12 @@ mod tests {
     #[test]
     fn version_is_semver() {
         let parts: Vec<&str> = version().split('.').collect();
-        assert_eq!(parts.len(), 3, "version {:?} is not MAJOR.MINOR.PATCH", version());
+        assert_eq!(
+            parts.len(),
+            3,
+            "version {:?} is not MAJOR.MINOR.PATCH",
+            version()
+        );
         assert!(parts.iter().all(|p| p.parse::<u32>().is_ok()));
     }
 }

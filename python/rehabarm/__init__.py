@@ -1,0 +1,52 @@
+"""rehabarm: robot-assisted bilateral upper-limb rehabilitation on end-effector robots.
+
+Implements Miao et al. 2024 (Front. Neurosci. 18:1473755): a subject-specific workspace from a
+7-DOF arm model (Eq 1-4), and, in later modules, the compliant repulsive field at its boundary,
+the performance indicators and the adaptive assistance.
+
+The compiled real-time core is :mod:`rehabarm._core`; importing rehabarm checks that it was
+built from the same version as this Python code.
+"""
+
+from rehabarm import _core
+from rehabarm.arm import ArmModel, arm_model
+from rehabarm.errors import ConfigError, InputError, RehabarmError, WorkspaceError
+from rehabarm.kinematics import DHChain
+from rehabarm.setup import Setup
+from rehabarm.subject import JOINTS, SIDES, JointRanges, Subject
+from rehabarm.workspace import (
+    Workspace,
+    build_workspace,
+    build_workspaces,
+    load_workspaces,
+    save_workspaces,
+)
+
+__version__ = "0.1.0"
+
+if _core.core_version() != __version__:  # a stale extension next to newer Python code
+    raise ImportError(
+        f"rehabarm {__version__} found the compiled core rehabarm._core {_core.core_version()}: "
+        "rebuild it (make install, or maturin develop)"
+    )
+
+__all__ = [
+    "JOINTS",
+    "SIDES",
+    "ArmModel",
+    "ConfigError",
+    "DHChain",
+    "InputError",
+    "JointRanges",
+    "RehabarmError",
+    "Setup",
+    "Subject",
+    "Workspace",
+    "WorkspaceError",
+    "__version__",
+    "arm_model",
+    "build_workspace",
+    "build_workspaces",
+    "load_workspaces",
+    "save_workspaces",
+]

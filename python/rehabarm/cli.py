@@ -1,0 +1,142 @@
+"""The ``rehabarm`` command line (typer).
+
+Every command validates its input at the edge; an error prints one line on stderr,
+``rehabarm: error: ...``, and exits with status 2 for a usage or input error, 1 otherwise.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from rehabarm.errors import ConfigError, InputError, RehabarmError
+from rehabarm.setup import Setup
+from rehabarm.subject import SIDES, Subject
+
+__all__ = ["app", "main"]
+
+app = typer.Typer(
+    name="rehabarm",
+    help="Robot-assisted bilateral upper-limb rehabilitation (Miao et al. 2024).",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+HeightOpt = Annotated[
+    float | None,
+    typer.Option("--height-mm", help="Body height [mm]; overrides the subject file's."),
+]
+SubjectOpt = Annotated[
+    Path | None, typer.Option("--subject", help="Subject TOML file (examples/subject.toml).")
+]
+SetupOpt = Annotated[
+    Path | None, typer.Option("--setup", help="Setup TOML file (examples/setup.toml).")
+]
+SamplesOpt = Annotated[int, typer.Option("--samples", help="Joint configurations per side.")]
+SeedOpt = Annotated[int, typer.Option("--seed", help="Seed of the workspace sampler.")]
+ResolutionOpt = Annotated[float, typer.Option("--resolution-mm", help="Boundary grid cell [mm].")]
+
+
+def load_subject(path: Path | None, height_mm: float | None) -> Subject:
+    """The subject of a command: from `path`, with `height_mm` overriding its height."""
+    if path is None and height_mm is None:
+        raise InputError("give --height-mm or --subject FILE")
+    if path is None:
+        return Subject.from_mapping({"height_mm": height_mm}, source="--height-mm")
+    subject = Subject.from_toml(path)
+    if height_mm is None:
+        return subject
+    data = subject.model_dump(exclude_unset=True, mode="json")
+    data["height_mm"] = height_mm
+    return Subject.from_mapping(data, source=f"{path} with --height-mm")
+
+
+def load_setup(path: Path | None) -> Setup:
+    """The setup of a command: from `path`, or the defaults."""
+    return Setup() if path is None else Setup.from_toml(path)
+
+
+@app.command()
+def workspace(
+    height_mm: HeightOpt = None,
+    subject: SubjectOpt = None,
+    setup: SetupOpt = None,
+    samples: SamplesOpt = 1_000_000,
+    seed: SeedOpt = 0,
+    resolution_mm: ResolutionOpt = 5.0,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the workspaces as JSON.")] = False,
+    plot: Annotated[
+        Path | None, typer.Option("--plot", help="Write a figure (PNG/SVG/PDF).")
+    ] = None,
+) -> None:
+    """Compute the subject-specific workspace of each handle (Eq 1-4)."""
+    from rehabarm.workspace import build_workspaces, workspaces_document
+
+    subj = load_subject(subject, height_mm)
+    stp = load_setup(setup)
+    spaces = build_workspaces(subj, stp, samples=samples, seed=seed, resolution_mm=resolution_mm)
+    if plot is not None:
+        from rehabarm.plots import plot_workspaces, save
+
+        save(plot_workspaces(spaces, labels=[f"{subj.height_mm:g} mm"]), plot)
+    if as_json:
+        typer.echo(json.dumps(workspaces_document(spaces)))
+        return
+    from rehabarm.plots import PAPER_TARGETS_MM
+
+    typer.echo(f"subject {subj.height_mm:g} mm, handle plane z = {stp.plane_z_m * 1e3:g} mm")
+    for side in SIDES:
+        ws = spaces[side]
+        inside = ws.contains([[x * 1e-3, y * 1e-3] for x, y in PAPER_TARGETS_MM[side]])
+        cx, cy = ws.centroid_mm
+        typer.echo(
+            f"{side:>5}: area {ws.area_mm2 / 100:.0f} cm^2, centre [{cx:.1f}, {cy:.1f}] mm, "
+            f"{len(ws.boundary_m)} vertices, paper targets inside: "
+            f"{'yes' if inside.all() else 'NO'}"
+        )
+    if plot is not None:
+        typer.echo(f"figure: {plot}")
+
+
+@app.command()
+def demo(
+    out: Annotated[Path, typer.Option("--out", help="Output directory.")] = Path("out/demo"),
+    seed: SeedOpt = 0,
+    samples: SamplesOpt = 1_000_000,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+) -> None:
+    """The main job on the embedded defaults: the paper's two subjects' workspaces."""
+    from rehabarm.demo import run_demo
+
+    summary = run_demo(out, seed=seed, samples=samples, progress=not as_json)
+    if as_json:
+        typer.echo(json.dumps(summary))
+
+
+def _fail(message: str, status: int) -> None:
+    print(f"rehabarm: error: {message}", file=sys.stderr)
+    sys.exit(status)
+
+
+def main(argv: list[str] | None = None) -> Any:
+    """Entry point of the ``rehabarm`` command."""
+    try:
+        return app(args=argv, standalone_mode=False)
+    except typer.Exit as exc:
+        sys.exit(exc.exit_code)
+    except typer.Abort:
+        _fail("interrupted", 130)
+    except typer.TyperException as exc:  # usage errors: bad option, bad value
+        _fail(exc.format_message().replace("\n", " "), exc.exit_code)
+    except (ConfigError, InputError) as exc:
+        _fail(str(exc), 2)
+    except RehabarmError as exc:
+        _fail(str(exc), 1)
+    except OSError as exc:
+        _fail(f"{exc.filename or ''}: {exc.strerror}" if exc.strerror else str(exc), 1)
+    return None
