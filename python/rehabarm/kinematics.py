@@ -17,6 +17,7 @@ from rehabarm.errors import InputError
 __all__ = ["DHChain"]
 
 FloatArray = NDArray[np.float64]
+_FK_CHUNK = 8192
 
 
 def _vector(name: str, values: ArrayLike, n: int | None) -> FloatArray:
@@ -99,6 +100,15 @@ class DHChain:
         self.base = _transform("base", base)
         self.tool = _transform("tool", tool)
         self._ca, self._sa = np.cos(self.alpha), np.sin(self.alpha)
+        # Tz(d) Tx(a) Rx(alpha) of each link: the constant part of Eq 4
+        const = np.zeros((n, 4, 4))
+        const[:, 0, 0] = 1.0
+        const[:, 0, 3] = self.a
+        const[:, 1, 1], const[:, 1, 2] = self._ca, -self._sa
+        const[:, 2, 1], const[:, 2, 2] = self._sa, self._ca
+        const[:, 2, 3] = self.d
+        const[:, 3, 3] = 1.0
+        self._const = const
 
     @property
     def n_joints(self) -> int:
@@ -120,27 +130,6 @@ class DHChain:
             raise InputError("q: expected finite joint angles (found NaN or infinity)")
         return arr, single
 
-    def link_transforms(self, q: ArrayLike) -> FloatArray:
-        """Every link transform ``A_i(q_i)`` (Eq 4), shape (N, n, 4, 4)."""
-        arr, _ = self._check_q(q)
-        theta = arr + self.offset
-        ct, st = np.cos(theta), np.sin(theta)
-        ca, sa = self._ca, self._sa
-        out = np.zeros((*arr.shape, 4, 4))
-        out[..., 0, 0] = ct
-        out[..., 0, 1] = -st * ca
-        out[..., 0, 2] = st * sa
-        out[..., 0, 3] = self.a * ct
-        out[..., 1, 0] = st
-        out[..., 1, 1] = ct * ca
-        out[..., 1, 2] = -ct * sa
-        out[..., 1, 3] = self.a * st
-        out[..., 2, 1] = sa
-        out[..., 2, 2] = ca
-        out[..., 2, 3] = self.d
-        out[..., 3, 3] = 1.0
-        return out
-
     def forward(self, q: ArrayLike) -> FloatArray:
         """Forward kinematics ``base A_1 ... A_n tool`` (Eq 3).
 
@@ -155,12 +144,23 @@ class DHChain:
             Homogeneous transforms of the tool frame in the base's parent frame.
         """
         arr, single = self._check_q(q)
-        links = self.link_transforms(arr)
-        t = np.broadcast_to(self.base, (arr.shape[0], 4, 4))
-        for i in range(self.n_joints):
-            t = t @ links[:, i]
-        t = t @ self.tool
-        return t[0] if single else t
+        out = np.zeros((arr.shape[0], 4, 4))
+        out[:, 3, 3] = 1.0
+        for start in range(0, arr.shape[0], _FK_CHUNK):  # chunks stay in cache
+            block = arr[start : start + _FK_CHUNK] + self.offset
+            # the top three rows of base A_1 ... A_i; each link is Rz(theta) (the only part that
+            # varies: a rotation of two columns) times a constant matrix (one BLAS product)
+            m = np.repeat(self.base[None, :3, :], len(block), axis=0)
+            for i in range(self.n_joints):
+                ct, st = np.cos(block[:, i])[:, None], np.sin(block[:, i])[:, None]
+                c0, c1 = m[:, :, 0].copy(), m[:, :, 1]
+                m[:, :, 0] = c0 * ct + c1 * st
+                m[:, :, 1] = c1 * ct - c0 * st
+                m = (m.reshape(-1, 4) @ self._const[i]).reshape(-1, 3, 4)
+            out[start : start + len(block), :3, :] = (m.reshape(-1, 4) @ self.tool).reshape(
+                -1, 3, 4
+            )
+        return out[0] if single else out
 
     def positions(self, q: ArrayLike) -> FloatArray:
         """Tool-frame origin for each configuration, shape (N, 3) (or (3,)) [m].

@@ -8,8 +8,8 @@ device frame. :func:`build_workspace` makes one:
 2. **Section** at the handle plane ``z = setup.plane_z_m``, exactly: joints 2..7 are sampled
    and joint 1 is solved in closed form so that the grip lies on the plane (joint 1 turns the
    grip about a fixed axis, so its height is ``A cos q1 + B sin q1 + C``); each sample gives up
-   to two section points. Cutting a slab ``|z - h| < e`` out of plain samples instead keeps
-   about 1 % of them; the tests use it as an independent oracle. Half the samples are uniform;
+   to two section points. Cutting a slab ``|z - h| < 5 mm`` out of plain samples instead keeps
+   about 0.3 % of them; the tests use such a slab as an independent oracle. Half the samples are uniform;
    the other half are drawn in rounds around the configurations on the current edge of the
    section (:func:`reach_region`), which fills in its slowly-sampled edge.
 3. **Boundary**: mark the section points on an occupancy grid of ``resolution_mm`` cells, close
@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import json
 import math
+from concurrent.futures import ThreadPoolExecutor
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -381,6 +382,7 @@ def reach_region(
     rounds = [(n_uniform, 0.0)]
     per_round = (samples - n_uniform) // len(REFINE_SPREAD)
     rounds += [(per_round, spread) for spread in REFINE_SPREAD]
+    rounds[-1] = (samples - n_uniform - per_round * (len(REFINE_SPREAD) - 1), REFINE_SPREAD[-1])
     elite_q = np.empty((0, chain.n_joints - 1))
     elite_xy = np.empty((0, 2))
     for n_round, spread in rounds:
@@ -477,5 +479,11 @@ def build_workspace(
 
 
 def build_workspaces(subject: Subject, setup: Setup, **kwargs: Any) -> dict[Side, Workspace]:
-    """Both handles' workspaces, by side; keyword arguments as :func:`build_workspace`."""
-    return {side: build_workspace(subject, setup, side, **kwargs) for side in SIDES}
+    """Both handles' workspaces, by side; keyword arguments as :func:`build_workspace`.
+
+    The two sides are built in two threads (numpy releases the GIL in its array loops); each
+    side has its own generator stream, so the result does not depend on the scheduling.
+    """
+    with ThreadPoolExecutor(max_workers=len(SIDES)) as pool:
+        futures = {s: pool.submit(build_workspace, subject, setup, s, **kwargs) for s in SIDES}
+        return {side: future.result() for side, future in futures.items()}

@@ -1,12 +1,19 @@
 //! Real-time core of rehabarm.
 //!
 //! Everything that runs every control tick lives here, in plain Rust with no Python: geometry on
-//! the workspace boundary, the repulsive field, the admittance law, the safety supervisor, device
-//! I/O and the loop. `crates/rehabarm-py` is the only crate that knows pyo3; it exposes this crate
-//! to Python as `rehabarm._core`.
+//! the workspace boundary and the repulsive field (now), the admittance law, the safety
+//! supervisor, device I/O and the loop (later). `crates/rehabarm-py` is the only crate that knows
+//! pyo3; it exposes this crate to Python as `rehabarm._core`.
 //!
-//! At this stage the crate carries only its identity, which the Python package checks at import
-//! so that a stale compiled extension is never used with newer Python code.
+//! Functions documented "Real-time safe" neither allocate nor panic: they return a status.
+
+pub mod error;
+pub mod field;
+pub mod geometry;
+
+pub use error::CoreError;
+pub use field::{repulsive, FieldParams, FieldSample};
+pub use geometry::{Boundary, Obstacle, Point2, Polygon};
 
 /// Version of this crate, identical to the Python package version (one workspace version).
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

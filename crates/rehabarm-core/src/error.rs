@@ -1,0 +1,72 @@
+//! The one error type of the core, mapped once to `rehabarm.errors` by `rehabarm-py`.
+
+use thiserror::Error;
+
+/// Every error the core reports. `Copy` and allocation-free, so that a real-time query can
+/// return one instead of panicking.
+#[derive(Debug, Clone, Copy, PartialEq, Error)]
+#[non_exhaustive]
+pub enum CoreError {
+    /// A polygon needs at least three vertices.
+    #[error("boundary has {count} vertices: expected at least 3")]
+    TooFewVertices {
+        /// Vertices given.
+        count: usize,
+    },
+    /// A vertex coordinate is NaN or infinite.
+    #[error("boundary vertex {index} is not finite: expected finite coordinates [m]")]
+    NonFiniteVertex {
+        /// Index of the vertex.
+        index: usize,
+    },
+    /// Two consecutive vertices coincide (a zero-length edge).
+    #[error("boundary vertices {index} and the next coincide: expected distinct vertices")]
+    RepeatedVertex {
+        /// Index of the first of the two vertices.
+        index: usize,
+    },
+    /// The polygon encloses no area (collinear or repeated vertices).
+    #[error("boundary has zero area ({area:e} m^2): expected a polygon with positive area")]
+    ZeroArea {
+        /// Absolute signed area [m^2].
+        area: f64,
+    },
+    /// Two non-adjacent edges intersect (or adjacent edges overlap).
+    #[error("boundary edges {first} and {second} intersect: expected a simple polygon")]
+    SelfIntersecting {
+        /// Index of the first edge (from vertex `first` to `first + 1`).
+        first: usize,
+        /// Index of the second edge.
+        second: usize,
+    },
+    /// The interior reference point is not strictly inside the polygon.
+    #[error("reference point ({x}, {y}) is not strictly inside the boundary")]
+    ReferenceOutside {
+        /// x [m].
+        x: f64,
+        /// y [m].
+        y: f64,
+    },
+    /// A parameter is out of its allowed range.
+    #[error("{name} = {value}: expected {expected}")]
+    InvalidParameter {
+        /// Name with unit, e.g. `"eta_per_m2"`.
+        name: &'static str,
+        /// The value given.
+        value: f64,
+        /// What is allowed, e.g. `"a finite value > 0"`.
+        expected: &'static str,
+    },
+    /// The line through the reference point and the position crosses no edge (cannot happen
+    /// for a valid boundary; reported rather than assumed).
+    #[error("no boundary crossing found on the line through the reference point and the position")]
+    NoCrossing,
+    /// A queried position is NaN or infinite.
+    #[error("position ({x}, {y}) is not finite: expected finite coordinates [m]")]
+    NonFinitePosition {
+        /// x as given.
+        x: f64,
+        /// y as given.
+        y: f64,
+    },
+}

@@ -1,0 +1,373 @@
+//! Boundary geometry for the repulsive field: the obstacle point of Eq 5-6.
+//!
+//! The obstacle of a handle at `P` is where the line through the boundary's interior reference
+//! point `C` (the workspace's geometric centre, Eq 5-6 of Miao et al. 2024) and `P` meets the
+//! boundary, the intersection nearest `P`. A non-convex boundary may cross that line many times;
+//! the nearest crossing is the one the handle would meet first, and its parity along the line
+//! tells inside from outside.
+//!
+//! Every query line passes through `C`, so the edges are indexed once by the angle they subtend
+//! seen from `C`: a query looks at the one or two edges in its angular bin instead of all `M`.
+
+use crate::error::CoreError;
+
+/// A point or vector in the plane [m].
+pub type Point2 = [f64; 2];
+
+/// Where a position meets the boundary: the result of a [`Boundary`] query.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Obstacle<const D: usize> {
+    /// The obstacle point `O` of Eq 5-6 [m].
+    pub point: [f64; D],
+    /// Distance from the position to `O` [m].
+    pub distance: f64,
+    /// Whether the position is inside the boundary (on the boundary counts as inside).
+    pub inside: bool,
+}
+
+/// A closed boundary around an interior reference point (a polygon now; a mesh in 3-D later).
+pub trait Boundary<const D: usize> {
+    /// The obstacle of position `p`.
+    ///
+    /// Real-time safe: no allocation, no panic; a non-finite `p` is an error.
+    fn obstacle(&self, p: [f64; D]) -> Result<Obstacle<D>, CoreError>;
+
+    /// The interior reference point the query lines pass through [m].
+    fn reference(&self) -> [f64; D];
+}
+
+/// A simple polygon (counter-clockwise) with an angular edge index around its reference point.
+#[derive(Debug, Clone)]
+pub struct Polygon {
+    vertices: Vec<Point2>,
+    reference: Point2,
+    area: f64,
+    bins: usize,
+    offsets: Vec<u32>,
+    edges: Vec<u32>,
+}
+
+fn sub(a: Point2, b: Point2) -> Point2 {
+    [a[0] - b[0], a[1] - b[1]]
+}
+
+fn cross(a: Point2, b: Point2) -> f64 {
+    a[0] * b[1] - a[1] * b[0]
+}
+
+fn dot(a: Point2, b: Point2) -> f64 {
+    a[0] * b[0] + a[1] * b[1]
+}
+
+/// Orientation of `c` relative to the directed line `a -> b`: +1 left, -1 right, 0 collinear.
+fn orient(a: Point2, b: Point2, c: Point2) -> i8 {
+    let v = cross(sub(b, a), sub(c, a));
+    if v > 0.0 {
+        1
+    } else if v < 0.0 {
+        -1
+    } else {
+        0
+    }
+}
+
+fn on_segment(a: Point2, b: Point2, p: Point2) -> bool {
+    p[0] >= a[0].min(b[0])
+        && p[0] <= a[0].max(b[0])
+        && p[1] >= a[1].min(b[1])
+        && p[1] <= a[1].max(b[1])
+}
+
+/// Whether closed segments `ab` and `cd` share a point.
+fn segments_intersect(a: Point2, b: Point2, c: Point2, d: Point2) -> bool {
+    let (o1, o2, o3, o4) = (
+        orient(a, b, c),
+        orient(a, b, d),
+        orient(c, d, a),
+        orient(c, d, b),
+    );
+    if o1 != o2 && o3 != o4 && o1 != 0 && o2 != 0 && o3 != 0 && o4 != 0 {
+        return true;
+    }
+    (o1 == 0 && on_segment(a, b, c))
+        || (o2 == 0 && on_segment(a, b, d))
+        || (o3 == 0 && on_segment(c, d, a))
+        || (o4 == 0 && on_segment(c, d, b))
+        || (o1 != o2 && o3 != o4)
+}
+
+fn wrap_angle(a: f64) -> f64 {
+    let two_pi = std::f64::consts::TAU;
+    let mut r = a % two_pi;
+    if r <= -std::f64::consts::PI {
+        r += two_pi;
+    } else if r > std::f64::consts::PI {
+        r -= two_pi;
+    }
+    r
+}
+
+impl Polygon {
+    /// Validate and index a boundary.
+    ///
+    /// `vertices` is a ring (closed or not: a repeated first vertex at the end is dropped) in
+    /// either orientation; `reference` must lie strictly inside. Errors: fewer than 3 vertices,
+    /// a non-finite or repeated vertex, zero area, self-intersection, a reference outside.
+    /// Cost O(M log M) for the usual boundary, O(M^2) at worst (the simplicity check).
+    pub fn new(vertices: &[Point2], reference: Point2) -> Result<Self, CoreError> {
+        let mut v: Vec<Point2> = vertices.to_vec();
+        if v.len() > 1 && v.first() == v.last() {
+            v.pop();
+        }
+        if v.len() < 3 {
+            return Err(CoreError::TooFewVertices { count: v.len() });
+        }
+        if let Some(index) = v
+            .iter()
+            .position(|p| !(p[0].is_finite() && p[1].is_finite()))
+        {
+            return Err(CoreError::NonFiniteVertex { index });
+        }
+        if !(reference[0].is_finite() && reference[1].is_finite()) {
+            return Err(CoreError::NonFinitePosition {
+                x: reference[0],
+                y: reference[1],
+            });
+        }
+        let n = v.len();
+        if let Some(index) = (0..n).find(|&i| v[i] == v[(i + 1) % n]) {
+            return Err(CoreError::RepeatedVertex { index });
+        }
+        let signed: f64 = (0..n).map(|i| cross(v[i], v[(i + 1) % n])).sum::<f64>() * 0.5;
+        let (lo, hi) = v
+            .iter()
+            .fold(([f64::MAX; 2], [f64::MIN; 2]), |(lo, hi), p| {
+                (
+                    [lo[0].min(p[0]), lo[1].min(p[1])],
+                    [hi[0].max(p[0]), hi[1].max(p[1])],
+                )
+            });
+        let scale = dot(sub(hi, lo), sub(hi, lo));
+        if signed.abs() <= 1e-12 * scale {
+            return Err(CoreError::ZeroArea { area: signed.abs() });
+        }
+        if signed < 0.0 {
+            v.reverse();
+        }
+        check_simple(&v)?;
+        let mut polygon = Polygon {
+            vertices: v,
+            reference,
+            area: signed.abs(),
+            bins: 0,
+            offsets: Vec::new(),
+            edges: Vec::new(),
+        };
+        if !polygon.winding_contains(reference) || polygon.distance_to_edges(reference) <= 0.0 {
+            return Err(CoreError::ReferenceOutside {
+                x: reference[0],
+                y: reference[1],
+            });
+        }
+        polygon.build_index();
+        Ok(polygon)
+    }
+
+    /// Vertices, counter-clockwise, ring not closed [m].
+    pub fn vertices(&self) -> &[Point2] {
+        &self.vertices
+    }
+
+    /// Area [m^2].
+    pub fn area(&self) -> f64 {
+        self.area
+    }
+
+    fn edge(&self, i: usize) -> (Point2, Point2) {
+        (
+            self.vertices[i],
+            self.vertices[(i + 1) % self.vertices.len()],
+        )
+    }
+
+    fn winding_contains(&self, p: Point2) -> bool {
+        let mut inside = false;
+        for i in 0..self.vertices.len() {
+            let (a, b) = self.edge(i);
+            if (a[1] > p[1]) != (b[1] > p[1]) {
+                let x = a[0] + (p[1] - a[1]) * (b[0] - a[0]) / (b[1] - a[1]);
+                if p[0] < x {
+                    inside = !inside;
+                }
+            }
+        }
+        inside
+    }
+
+    fn distance_to_edges(&self, p: Point2) -> f64 {
+        (0..self.vertices.len())
+            .map(|i| {
+                let (a, b) = self.edge(i);
+                let ab = sub(b, a);
+                let t = (dot(sub(p, a), ab) / dot(ab, ab)).clamp(0.0, 1.0);
+                let q = [a[0] + t * ab[0], a[1] + t * ab[1]];
+                dot(sub(p, q), sub(p, q)).sqrt()
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    fn bin_of(&self, angle: f64) -> usize {
+        let x = (angle + std::f64::consts::PI) / std::f64::consts::TAU * self.bins as f64;
+        (x.floor() as isize).rem_euclid(self.bins as isize) as usize
+    }
+
+    /// Index every edge under the angular bins it subtends from the reference (plus one bin of
+    /// margin each side for rounding), in compressed rows.
+    fn build_index(&mut self) {
+        let n = self.vertices.len();
+        self.bins = (2 * n).next_power_of_two().clamp(64, 1 << 16);
+        let bins = self.bins as isize;
+        let width = std::f64::consts::TAU / self.bins as f64;
+        let c = self.reference;
+        let spans: Vec<(isize, isize)> = (0..n)
+            .map(|i| {
+                let (a, b) = self.edge(i);
+                let angle_a = sub(a, c)[1].atan2(sub(a, c)[0]);
+                let delta = wrap_angle(sub(b, c)[1].atan2(sub(b, c)[0]) - angle_a);
+                let (start, end) = if delta >= 0.0 {
+                    (angle_a, angle_a + delta)
+                } else {
+                    (angle_a + delta, angle_a)
+                };
+                let first = ((start + std::f64::consts::PI) / width).floor() as isize - 1;
+                let last = ((end + std::f64::consts::PI) / width).floor() as isize + 1;
+                (first, last.min(first + bins - 1))
+            })
+            .collect();
+        let mut counts = vec![0u32; self.bins + 1];
+        for &(first, last) in &spans {
+            for k in first..=last {
+                counts[k.rem_euclid(bins) as usize + 1] += 1;
+            }
+        }
+        for k in 0..self.bins {
+            counts[k + 1] += counts[k];
+        }
+        let mut fill = counts.clone();
+        let mut edges = vec![0u32; counts[self.bins] as usize];
+        for (i, &(first, last)) in spans.iter().enumerate() {
+            for k in first..=last {
+                let slot = &mut fill[k.rem_euclid(bins) as usize];
+                edges[*slot as usize] = i as u32;
+                *slot += 1;
+            }
+        }
+        self.offsets = counts;
+        self.edges = edges;
+    }
+
+    fn bin_edges(&self, bin: usize) -> &[u32] {
+        let (lo, hi) = (self.offsets[bin] as usize, self.offsets[bin + 1] as usize);
+        self.edges.get(lo..hi).unwrap_or(&[])
+    }
+}
+
+/// Simplicity: no two edges share a point except adjacent edges at their common vertex.
+/// Edges are swept in order of their smallest x, so only overlapping x-ranges are tested.
+fn check_simple(v: &[Point2]) -> Result<(), CoreError> {
+    let n = v.len();
+    let edge = |i: usize| (v[i], v[(i + 1) % n]);
+    let mut order: Vec<usize> = (0..n).collect();
+    let xmin = |i: usize| v[i][0].min(v[(i + 1) % n][0]);
+    let xmax = |i: usize| v[i][0].max(v[(i + 1) % n][0]);
+    order.sort_by(|&i, &j| xmin(i).total_cmp(&xmin(j)));
+    for (k, &i) in order.iter().enumerate() {
+        let (a, b) = edge(i);
+        for &j in &order[k + 1..] {
+            if xmin(j) > xmax(i) {
+                break;
+            }
+            let (c, d) = edge(j);
+            let adjacent = (i + 1) % n == j || (j + 1) % n == i;
+            let bad = if adjacent {
+                // adjacent edges share one vertex; they must not fold back onto each other
+                let (shared, p, q) = if (i + 1) % n == j {
+                    (b, a, d)
+                } else {
+                    (a, b, c)
+                };
+                orient(shared, p, q) == 0 && dot(sub(p, shared), sub(q, shared)) > 0.0
+            } else {
+                segments_intersect(a, b, c, d)
+            };
+            if bad {
+                return Err(CoreError::SelfIntersecting {
+                    first: i.min(j),
+                    second: i.max(j),
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+impl Boundary<2> for Polygon {
+    fn obstacle(&self, p: Point2) -> Result<Obstacle<2>, CoreError> {
+        if !(p[0].is_finite() && p[1].is_finite()) {
+            return Err(CoreError::NonFinitePosition { x: p[0], y: p[1] });
+        }
+        let c = self.reference;
+        let rel = sub(p, c);
+        let s_p = dot(rel, rel).sqrt();
+        // the handle at the reference point has no direction of its own: take +x
+        let u = if s_p > 0.0 {
+            [rel[0] / s_p, rel[1] / s_p]
+        } else {
+            [1.0, 0.0]
+        };
+        let angle = u[1].atan2(u[0]);
+        let mut best = f64::INFINITY;
+        let mut best_point = c;
+        let mut beyond = 0u32;
+        let mut found = false;
+        for (bin, forward) in [
+            (self.bin_of(angle), true),
+            (self.bin_of(angle + std::f64::consts::PI), false),
+        ] {
+            for &e in self.bin_edges(bin) {
+                let (a, b) = self.edge(e as usize);
+                let (sa, sb) = (cross(u, sub(a, c)), cross(u, sub(b, c)));
+                if (sa > 0.0) == (sb > 0.0) {
+                    continue; // half-open rule: a vertex on the line belongs to one side
+                }
+                let t = sa / (sa - sb);
+                let x = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
+                let s = dot(u, sub(x, c));
+                if (s >= 0.0) != forward {
+                    continue; // the other half-line's bin owns this crossing
+                }
+                found = true;
+                if s > s_p {
+                    beyond += 1;
+                }
+                let gap = (s - s_p).abs();
+                if gap < best {
+                    best = gap;
+                    best_point = x;
+                }
+            }
+        }
+        if !found {
+            return Err(CoreError::NoCrossing);
+        }
+        Ok(Obstacle {
+            point: best_point,
+            distance: dot(sub(p, best_point), sub(p, best_point)).sqrt(),
+            inside: beyond % 2 == 1 || best == 0.0,
+        })
+    }
+
+    fn reference(&self) -> Point2 {
+        self.reference
+    }
+}
