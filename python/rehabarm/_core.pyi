@@ -1,8 +1,50 @@
 """Type stubs of the compiled core, rehabarm._core (checked by mypy.stubtest in make test)."""
 
-__all__ = ["__version__", "core_version"]
+from typing import final
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["RepulsiveField", "__version__", "core_version"]
 
 __version__: str
 
 def core_version() -> str:
     """Version of the compiled core; rehabarm refuses to import a core of another version."""
+
+@final
+class RepulsiveField:
+    """The repulsive field of Eq 5-7 on one boundary polygon (see rehabarm.constraint)."""
+
+    def __new__(
+        cls,
+        boundary_m: NDArray[np.float64],
+        reference_m: NDArray[np.float64],
+        eta_per_m2: float,
+        d0_m: float,
+        gain_nm: float,
+    ) -> RepulsiveField: ...
+    def with_params(self, eta_per_m2: float, d0_m: float, gain_nm: float) -> RepulsiveField: ...
+    @property
+    def eta_per_m2(self) -> float: ...
+    @property
+    def d0_m(self) -> float: ...
+    @property
+    def gain_nm(self) -> float: ...
+    @property
+    def peak_distance_m(self) -> float: ...
+    @property
+    def area_m2(self) -> float: ...
+    @property
+    def reference_m(self) -> NDArray[np.float64]: ...
+    @property
+    def vertices_m(self) -> NDArray[np.float64]: ...
+    def query(
+        self, points_m: NDArray[np.float64]
+    ) -> tuple[
+        NDArray[np.float64],
+        NDArray[np.float64],
+        NDArray[np.float64],
+        NDArray[np.float64],
+        NDArray[np.bool_],
+    ]: ...

@@ -11,6 +11,7 @@ from __future__ import annotations
 from typing import Any
 
 __all__ = [
+    "BoundaryError",
     "ConfigError",
     "InputError",
     "RehabarmError",
@@ -59,3 +60,20 @@ class InputError(RehabarmError, ValueError):
 
 class WorkspaceError(RehabarmError, RuntimeError):
     """A workspace could not be built or read (no reachable section, malformed file)."""
+
+
+class BoundaryError(RehabarmError, ValueError):
+    """A boundary polygon is unusable (too few vertices, zero area, self-intersecting...).
+
+    Attributes
+    ----------
+    kind : str
+        The core's name for the problem (``"SelfIntersecting"``, ``"ZeroArea"``...).
+    details : dict
+        Its fields (``{"first": 3, "second": 7}`` for intersecting edges 3 and 7).
+    """
+
+    def __init__(self, message: str, kind: str = "", details: dict[str, Any] | None = None):
+        super().__init__(message)
+        self.kind = kind
+        self.details = dict(details or {})

@@ -9,9 +9,9 @@ device frame. :func:`build_workspace` makes one:
    and joint 1 is solved in closed form so that the grip lies on the plane (joint 1 turns the
    grip about a fixed axis, so its height is ``A cos q1 + B sin q1 + C``); each sample gives up
    to two section points. Cutting a slab ``|z - h| < 5 mm`` out of plain samples instead keeps
-   about 0.3 % of them; the tests use such a slab as an independent oracle. Half the samples are uniform;
-   the other half are drawn in rounds around the configurations on the current edge of the
-   section (:func:`reach_region`), which fills in its slowly-sampled edge.
+   about 0.3 % of them; the tests use such a slab as an independent oracle. Half the samples
+   are uniform; the other half are drawn in rounds around the configurations on the current
+   edge of the section (:func:`reach_region`), which fills in its slowly-sampled edge.
 3. **Boundary**: mark the section points on an occupancy grid of ``resolution_mm`` cells, close
    one-cell gaps, fill holes, keep the largest connected region, trace its contour (marching
    squares, scikit-image, on the region blurred by one cell so that the contour is smooth rather
@@ -29,8 +29,8 @@ from __future__ import annotations
 
 import json
 import math
-from concurrent.futures import ThreadPoolExecutor
 from collections.abc import Iterator, Mapping
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
