@@ -17,6 +17,7 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 import shapely
+import shapely.ops
 from numpy.typing import ArrayLike, NDArray
 from shapely.geometry import Polygon
 
@@ -56,9 +57,12 @@ def interior_reference(boundary_m: ArrayLike) -> FloatArray:
     farthest from the boundary, shapely's ``polylabel``) is used: well defined, inside, and the
     most central point in the sense that matters for a field that acts near the boundary.
     """
-    poly = Polygon(np.asarray(boundary_m, dtype=float))
+    vertices = np.asarray(boundary_m, dtype=float)
+    if vertices.ndim != 2 or len(vertices) < 3 or not np.isfinite(vertices).all():
+        return np.zeros(2)  # not a polygon: the core names what is wrong with it
+    poly = Polygon(vertices)
     if not poly.is_valid or poly.area <= 0.0:
-        return np.asarray(poly.centroid.coords[0]) if not poly.is_empty else np.zeros(2)
+        return np.zeros(2)
     centre = poly.centroid
     scale = np.sqrt(poly.area)
     if poly.contains(centre) and poly.exterior.distance(centre) > 1e-3 * scale:
@@ -111,7 +115,7 @@ class RepulsiveField:
         if boundary.ndim != 2 or boundary.shape[1] != 2:
             raise InputError(f"boundary_m: expected shape (M, 2), got {boundary.shape}")
         if reference_m is None:
-            reference = interior_reference(boundary) if np.isfinite(boundary).all() else np.zeros(2)
+            reference = interior_reference(boundary)
         else:
             reference = np.asarray(reference_m, dtype=float)
         self._core = _core.RepulsiveField(

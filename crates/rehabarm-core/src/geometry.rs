@@ -42,6 +42,8 @@ pub struct Polygon {
     vertices: Vec<Point2>,
     reference: Point2,
     area: f64,
+    /// Positions closer than this to the boundary count as on it (inside) [m].
+    on_boundary_m: f64,
     bins: usize,
     offsets: Vec<u32>,
     edges: Vec<u32>,
@@ -159,6 +161,7 @@ impl Polygon {
             vertices: v,
             reference,
             area: signed.abs(),
+            on_boundary_m: 1e-12 * (1.0 + scale.sqrt()),
             bins: 0,
             offsets: Vec::new(),
             edges: Vec::new(),
@@ -363,7 +366,7 @@ impl Boundary<2> for Polygon {
         Ok(Obstacle {
             point: best_point,
             distance: dot(sub(p, best_point), sub(p, best_point)).sqrt(),
-            inside: beyond % 2 == 1 || best == 0.0,
+            inside: beyond % 2 == 1 || best <= self.on_boundary_m,
         })
     }
 
