@@ -1,8 +1,9 @@
 """rehabarm: robot-assisted bilateral upper-limb rehabilitation on end-effector robots.
 
 Implements Miao et al. 2024 (Front. Neurosci. 18:1473755): a subject-specific workspace from a
-7-DOF arm model (Eq 1-4), and, in later modules, the compliant repulsive field at its boundary,
-the performance indicators and the adaptive assistance.
+7-DOF arm model (Eq 1-4), the compliant repulsive field at its boundary with the learning of
+its eta (Eq 5-11), and, in later modules, the performance indicators and the adaptive
+assistance.
 
 The compiled real-time core is :mod:`rehabarm._core`; importing rehabarm checks that it was
 built from the same version as this Python code.
@@ -10,7 +11,8 @@ built from the same version as this Python code.
 
 from rehabarm import _core
 from rehabarm.arm import ArmModel, arm_model
-from rehabarm.errors import ConfigError, InputError, RehabarmError, WorkspaceError
+from rehabarm.constraint import EtaDecision, EtaLearner, RepulsiveField
+from rehabarm.errors import BoundaryError, ConfigError, InputError, RehabarmError, WorkspaceError
 from rehabarm.kinematics import DHChain
 from rehabarm.setup import Setup
 from rehabarm.subject import JOINTS, SIDES, JointRanges, Subject
@@ -34,11 +36,15 @@ __all__ = [
     "JOINTS",
     "SIDES",
     "ArmModel",
+    "BoundaryError",
     "ConfigError",
     "DHChain",
+    "EtaDecision",
+    "EtaLearner",
     "InputError",
     "JointRanges",
     "RehabarmError",
+    "RepulsiveField",
     "Setup",
     "Subject",
     "Workspace",

@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 from typing import Annotated, Any
 
+import numpy as np
 import typer
 
 from rehabarm.errors import ConfigError, InputError, RehabarmError
@@ -101,6 +102,95 @@ def workspace(
         )
     if plot is not None:
         typer.echo(f"figure: {plot}")
+
+
+@app.command()
+def field(
+    eta: Annotated[float, typer.Option("--eta", help="eta of Eq 5-6 [1/m^2].")],
+    plot: Annotated[Path, typer.Option("--plot", help="Write the figure (PNG/SVG/PDF).")],
+    height_mm: HeightOpt = None,
+    subject: SubjectOpt = None,
+    setup: SetupOpt = None,
+    d0_mm: Annotated[float, typer.Option("--d0-mm", help="Range of the field d0 [mm].")] = 100.0,
+    side: Annotated[str, typer.Option("--side", help="Which handle to draw.")] = "left",
+    samples: SamplesOpt = 1_000_000,
+    seed: SeedOpt = 0,
+) -> None:
+    """Draw the repulsive field on the subject's workspace (Eq 5-10, like Figure 4)."""
+    from rehabarm.constraint import RepulsiveField, max_curvature_distance_m
+    from rehabarm.plots import plot_field, save
+    from rehabarm.subject import check_side
+    from rehabarm.workspace import build_workspace
+
+    subj = load_subject(subject, height_mm)
+    space = build_workspace(subj, load_setup(setup), check_side(side), samples=samples, seed=seed)
+    repulsive = RepulsiveField.from_workspace(space, eta, d0_m=d0_mm * 1e-3)
+    save(plot_field(repulsive, workspace=space), plot)
+    typer.echo(
+        f"{side} field: eta = {repulsive.eta:g} 1/m^2, d0 = {d0_mm:g} mm, peak force "
+        f"{repulsive.gain_nm * np.sqrt(2 * repulsive.eta) * np.exp(-0.5):.2f} N at "
+        f"{repulsive.peak_distance_m * 1e3:.1f} mm from the boundary; maximum force-line "
+        f"curvature at {max_curvature_distance_m(repulsive) * 1e3:.1f} mm (Eq 10)"
+    )
+    typer.echo(f"figure: {plot}")
+
+
+@app.command()
+def calibrate(
+    trace: Annotated[Path, typer.Argument(help="CSV: round,side,t_s,x_mm,y_mm.")],
+    workspace_file: Annotated[
+        Path, typer.Option("--workspace", help="Workspaces JSON (rehabarm workspace --json).")
+    ],
+    eta0: Annotated[float, typer.Option("--eta0", help="Starting eta [1/m^2].")] = 400.0,
+    d_eta: Annotated[float, typer.Option("--d-eta", help="Step of eta, Eq 8 [1/m^2].")] = 30.0,
+    rate: Annotated[float, typer.Option("--rate", help="Learning rate delta, Eq 8.")] = 0.5,
+    epsilon_mm: Annotated[
+        float, typer.Option("--epsilon-mm", help="Deviation threshold, Eq 11 [mm].")
+    ] = 30.0,
+    rule: Annotated[
+        str, typer.Option("--rule", help="paper (grow until converged) or signed.")
+    ] = "paper",
+    d0_mm: Annotated[float, typer.Option("--d0-mm", help="Range of the field d0 [mm].")] = 100.0,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
+    plot: Annotated[Path | None, typer.Option("--plot", help="Figure like Figure 7.")] = None,
+) -> None:
+    """Replay recorded boundary-tracing rounds through the eta learner (Eq 8-11)."""
+    from rehabarm.calibration import calibrate as run
+    from rehabarm.calibration import calibration_document
+    from rehabarm.recording import read_recording
+    from rehabarm.workspace import load_workspaces
+
+    if rule not in ("paper", "signed"):
+        raise InputError(f"--rule: {rule!r}: expected 'paper' or 'signed'")
+    recording = read_recording(trace, require=("round", "side"))
+    learners = run(
+        recording,
+        load_workspaces(workspace_file),
+        d0_m=d0_mm * 1e-3,
+        eta0=eta0,
+        d_eta=d_eta,
+        rate=rate,
+        epsilon_m=epsilon_mm * 1e-3,
+        rule=rule,
+    )
+    doc = calibration_document(learners, recording)
+    if plot is not None:
+        from rehabarm.plots import plot_eta_history, save
+
+        histories = {s: learner.history_ for s, learner in learners.items()}
+        save(plot_eta_history(histories, epsilon_m=epsilon_mm * 1e-3), plot)
+    if as_json:
+        typer.echo(json.dumps(doc))
+        return
+    for side, result in doc.items():
+        typer.echo(f"{side}:")
+        for r in result["rounds"]:
+            mark = "converged" if r["converged"] else "not converged"
+            typer.echo(
+                f"  round {r['round']:>3}: eta {r['eta']:7.1f}, deviation "
+                f"{r['deviation_mm']:6.1f} mm, {mark}"
+            )
+        typer.echo(f"  final eta: {result['eta_final']:g}")
 
 
 @app.command()

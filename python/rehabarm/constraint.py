@@ -199,6 +199,14 @@ class RepulsiveField:
         q = self.query(points_m)
         return q.obstacle_m, q.distance_m
 
+    def ray_exit(self, angles_rad: ArrayLike) -> FloatArray:
+        """Where the ray from the reference point at each angle [rad] first leaves the boundary.
+
+        Shape (N, 2) [m]; on a non-convex boundary, the crossing nearest the reference.
+        """
+        a = np.ascontiguousarray(np.atleast_1d(np.asarray(angles_rad, dtype=float)).reshape(-1))
+        return np.asarray(self._core.ray_exit(a))
+
     def signed_distance(self, points_m: ArrayLike) -> FloatArray:
         """|P - O| [m], positive inside and negative outside the boundary, shape (N,)."""
         q = self.query(points_m)
@@ -230,8 +238,7 @@ def force_line(field: RepulsiveField, direction_rad: float = 0.0, samples: int =
         raise InputError(f"samples: expected at least 101, got {samples}")
     u = np.array([np.cos(direction_rad), np.sin(direction_rad)])
     centre = field.reference_m
-    obstacle, _ = field.obstacle(centre + 1e-9 * u)
-    edge = obstacle[0]
+    edge = field.ray_exit([direction_rad])[0]
     reach = min(field.d0_m, float(np.linalg.norm(edge - centre)))
     d = np.linspace(0.0, reach, samples)
     points = edge[None, :] - d[:, None] * u[None, :]

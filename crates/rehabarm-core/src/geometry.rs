@@ -269,6 +269,38 @@ impl Polygon {
         self.edges = edges;
     }
 
+    /// Where the ray from the reference point in `direction` first leaves the polygon: the
+    /// crossing nearest the reference on that half-line (there are several on a non-convex
+    /// boundary) [m]. A zero or non-finite direction is an error.
+    ///
+    /// Real-time safe.
+    pub fn ray_exit(&self, direction: Point2) -> Result<Point2, CoreError> {
+        let norm = dot(direction, direction).sqrt();
+        if !(norm.is_finite() && norm > 0.0) {
+            return Err(CoreError::NonFinitePosition {
+                x: direction[0],
+                y: direction[1],
+            });
+        }
+        let u = [direction[0] / norm, direction[1] / norm];
+        let c = self.reference;
+        let mut best: Option<(f64, Point2)> = None;
+        for &e in self.bin_edges(self.bin_of(u[1].atan2(u[0]))) {
+            let (a, b) = self.edge(e as usize);
+            let (sa, sb) = (cross(u, sub(a, c)), cross(u, sub(b, c)));
+            if (sa > 0.0) == (sb > 0.0) {
+                continue;
+            }
+            let t = sa / (sa - sb);
+            let x = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
+            let s = dot(u, sub(x, c));
+            if s >= 0.0 && best.is_none_or(|(s_best, _)| s < s_best) {
+                best = Some((s, x));
+            }
+        }
+        best.map(|(_, x)| x).ok_or(CoreError::NoCrossing)
+    }
+
     fn bin_edges(&self, bin: usize) -> &[u32] {
         let (lo, hi) = (self.offsets[bin] as usize, self.offsets[bin + 1] as usize);
         self.edges.get(lo..hi).unwrap_or(&[])

@@ -206,6 +206,25 @@ impl RepulsiveField {
         Array2::from_shape_fn((v.len(), 2), |(i, k)| v[i][k]).into_pyarray(py)
     }
 
+    /// Where the ray from the reference at each angle [rad] first leaves the boundary, (N, 2) [m].
+    fn ray_exit<'py>(
+        &self,
+        py: Python<'py>,
+        angles_rad: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let angles = angles_rad.as_array();
+        let mut out = Array2::<f64>::zeros((angles.len(), 2));
+        for (i, a) in angles.iter().enumerate() {
+            let x = self
+                .polygon
+                .ray_exit([a.cos(), a.sin()])
+                .map_err(|e| core_error(py, e, &format!("angles_rad[{i}]")))?;
+            out[[i, 0]] = x[0];
+            out[[i, 1]] = x[1];
+        }
+        Ok(out.into_pyarray(py))
+    }
+
     /// Query the field at each row of `points_m` (N, 2) [m]: force (N, 2) [N], potential (N,),
     /// obstacle (N, 2) [m], distance (N,) [m], inside (N,) bool. Releases the GIL.
     #[allow(clippy::type_complexity)]
