@@ -58,6 +58,7 @@ test: lint install
 
 bench: install $(STAMPS)/bench-deps
 	$(PY) bench/bench_workspace.py
+	$(PY) bench/bench_field.py
 
 clean:
 	rm -rf $(VENV) target out
