@@ -194,6 +194,74 @@ def calibrate(
 
 
 @app.command()
+def indicators(
+    recording_file: Annotated[Path, typer.Argument(help="CSV: t_s,x_mm,y_mm[,z_mm,round,side].")],
+    filter_name: Annotated[
+        str, typer.Option("--filter", help="butterworth (default) or none (Eq 12-14 raw).")
+    ] = "butterworth",
+    cutoff_hz: Annotated[float, typer.Option("--cutoff-hz", help="Butterworth cutoff [Hz].")] = 8.0,
+    segmentation: Annotated[
+        str, typer.Option("--segmentation", help="window (default) or speed.")
+    ] = "window",
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+) -> None:
+    """Performance indicators of each round and side of a recording (Eq 12-14 and extras)."""
+    from rehabarm.indicators import IndicatorSettings, measure_recording
+    from rehabarm.recording import read_recording
+
+    settings = IndicatorSettings.from_mapping(
+        {"filter": filter_name, "cutoff_hz": cutoff_hz, "segmentation": segmentation},
+        source="options",
+    )
+    rounds = measure_recording(read_recording(recording_file), settings)
+    if as_json:
+        typer.echo(json.dumps([r.to_dict() for r in rounds]))
+        return
+    for r in rounds:
+        m = r.indicators
+        label = " ".join(x for x in (r.side, None if r.round is None else f"round {r.round}") if x)
+        typer.echo(
+            f"{label or 'recording'}: peak speed {m.peak_speed_m_s * 1e3:.2f} mm/s, smoothness "
+            f"{m.smoothness:.3f}, duration {m.duration_s:.3f} s; SPARC {m.sparc:.2f}, "
+            f"{m.speed_peaks} speed peak(s)"
+        )
+
+
+@app.command()
+def desired(
+    distance_mm: Annotated[float, typer.Option("--distance-mm", help="Reach length L [mm].")],
+    duration_s: Annotated[
+        float | None, typer.Option("--duration-s", help="Desired duration D_d [s].")
+    ] = None,
+    radius_mm: Annotated[
+        float | None, typer.Option("--radius-mm", help="Target radius R [mm] (Fitts' law).")
+    ] = None,
+    fitts_a: Annotated[float, typer.Option("--fitts-a", help="Fitts' a [s].")] = 1.0,
+    fitts_b: Annotated[float, typer.Option("--fitts-b", help="Fitts' b [s].")] = 1.0,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+) -> None:
+    """Desired indicators of a reach from Fitts' law and minimum jerk (Eq 15-19)."""
+    from rehabarm.desired import desired_indicators
+
+    if (duration_s is None) == (radius_mm is None):
+        raise InputError("give either --duration-s or --radius-mm (with --fitts-a and --fitts-b)")
+    result = desired_indicators(
+        distance_mm * 1e-3,
+        duration_s=duration_s,
+        radius_m=None if radius_mm is None else radius_mm * 1e-3,
+        fitts_a_s=fitts_a,
+        fitts_b_s=fitts_b,
+    ).to_dict()
+    if as_json:
+        typer.echo(json.dumps(result))
+        return
+    typer.echo(
+        f"peak speed {result['peak_speed_mm_s']:.2f} mm/s, smoothness {result['smoothness']:.3f},"
+        f" duration {result['duration_s']:.3f} s"
+    )
+
+
+@app.command()
 def demo(
     out: Annotated[Path, typer.Option("--out", help="Output directory.")] = Path("out/demo"),
     seed: SeedOpt = 0,

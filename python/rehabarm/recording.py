@@ -34,6 +34,7 @@ class Recording:
     round : (N,) int, or None when the file has no ``round`` column
     side : (N,) str, or None when the file has no ``side`` column
     source : str, where it was read from
+    line : (N,) int, the file line of each sample (for error messages), or None
     """
 
     t_s: NDArray[np.float64]
@@ -41,6 +42,13 @@ class Recording:
     round: NDArray[np.int64] | None
     side: NDArray[np.str_] | None
     source: str = "<memory>"
+    line: NDArray[np.int64] | None = None
+
+    def where(self, row: int) -> str:
+        """``file:line`` of a sample, for messages."""
+        if self.line is None:
+            return f"{self.source} sample {row}"
+        return f"{self.source}:{int(self.line[row])}"
 
     def __len__(self) -> int:
         return len(self.t_s)
@@ -101,7 +109,7 @@ def read_recording(path: str | Path, require: Sequence[str] = ("t_s", "x_mm", "y
             )
         col = {c: header.index(c) for c in header}
         axes = ["x_mm", "y_mm"] + (["z_mm"] if "z_mm" in col else [])
-        t, p, rounds, sides = [], [], [], []
+        t, p, rounds, sides, lines = [], [], [], [], []
         for line, row in enumerate(reader, start=2):
             if not row or all(not c.strip() for c in row):
                 continue
@@ -115,6 +123,7 @@ def read_recording(path: str | Path, require: Sequence[str] = ("t_s", "x_mm", "y
                 raise InputError(f"{name}:{line}: column {bad[0]!r} is not finite")
             t.append(values[0])
             p.append(values[1:])
+            lines.append(line)
             if "round" in col:
                 text = row[col["round"]].strip()
                 if not text.lstrip("-").isdigit():
@@ -138,4 +147,5 @@ def read_recording(path: str | Path, require: Sequence[str] = ("t_s", "x_mm", "y
         round=np.asarray(rounds, dtype=np.int64) if "round" in col else None,
         side=np.asarray(sides) if "side" in col else None,
         source=name,
+        line=np.asarray(lines, dtype=np.int64),
     )
