@@ -59,6 +59,7 @@ test: lint install
 bench: install $(STAMPS)/bench-deps
 	$(PY) bench/bench_workspace.py
 	$(PY) bench/bench_field.py
+	$(PY) bench/bench_indicators.py
 
 clean:
 	rm -rf $(VENV) target out

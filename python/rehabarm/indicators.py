@@ -38,9 +38,11 @@ and then falls back below, ``onset_fraction`` (default 5 %) of its peak around t
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Annotated, Any, Literal
 
 import numpy as np
+import scipy.fft
 from numpy.typing import ArrayLike, NDArray
 from pydantic import Field
 from scipy import interpolate, signal
@@ -162,11 +164,12 @@ def sparc(
     """
     v = np.asarray(speed, dtype=float)
     nfft = int(2 ** (np.ceil(np.log2(len(v))) + padlevel))
-    f = np.fft.rfftfreq(nfft, 1.0 / fs_hz)
-    magnitude = np.abs(np.fft.rfft(v, nfft))
-    magnitude = magnitude / magnitude.max()
-    keep = f <= cutoff_hz
-    f, magnitude = f[keep], magnitude[keep]
+    spectrum = np.abs(scipy.fft.rfft(v, nfft))
+    # the magnitude is normalised by its maximum, the DC term for a non-negative speed profile
+    # (taken over the whole spectrum all the same); only bins up to the cutoff are used
+    keep = int(np.floor(cutoff_hz * nfft / fs_hz)) + 1
+    magnitude = spectrum[:keep] / spectrum.max()
+    f = np.arange(len(magnitude)) * (fs_hz / nfft)
     above = np.flatnonzero(magnitude >= amplitude)
     f, magnitude = f[above[0] : above[-1] + 1], magnitude[above[0] : above[-1] + 1]
     if len(f) < 2:
@@ -215,14 +218,22 @@ def _lowpass(p: FloatArray, step: float, settings: IndicatorSettings, where: Any
             f"{where(0)}: cutoff {settings.cutoff_hz:g} Hz is not below the Nyquist "
             f"frequency {0.5 * fs:g} Hz of this {fs:g} Hz recording"
         )
-    sos = signal.butter(settings.order, settings.cutoff_hz, fs=fs, output="sos")
+    sos = _butter(settings.order, settings.cutoff_hz, fs).copy()  # scipy wants it writable
     pad = 3 * (2 * len(sos) + 1)
     if len(p) <= pad:
         raise InputError(
             f"{where(0)}: {len(p)} samples are too few for the filter (more than "
             f"{pad} needed): use filter='none'"
         )
-    return signal.sosfiltfilt(sos, p, axis=0)
+    return signal.sosfiltfilt(sos, np.ascontiguousarray(p.T), axis=-1).T
+
+
+@lru_cache(maxsize=32)
+def _butter(order: int, cutoff_hz: float, fs_hz: float) -> FloatArray:
+    """The filter design, once per (order, cutoff, rate): designing costs as much as filtering."""
+    sos = signal.butter(order, cutoff_hz, fs=fs_hz, output="sos")
+    sos.setflags(write=False)
+    return sos
 
 
 def _window(
@@ -328,14 +339,23 @@ def measure(
             f"{where(0)}: the movement never starts: peak speed {peak * 1e3:.2f} "
             f"mm/s is below {settings.min_peak_speed_mm_s:g} mm/s"
         )
-    v = speed_grid[first:last]
+    # the extras look at the profile below 10 Hz only: a filtered profile sampled at 1 kHz is
+    # decimated to about 100 Hz first (SPARC's zero padding keeps its frequency resolution)
+    q = max(1, int(0.01 / step)) if settings.filter == "butterworth" else 1
+    v = speed_grid[first:last:q]
     straight = float(np.linalg.norm(pw[-1] - pw[0]))
     return Indicators(
         peak_speed_m_s=peak,
         smoothness=path / (duration * peak),
         duration_s=duration,
         path_length_m=path,
-        sparc=_sparc(v, step, settings),
+        sparc=sparc(
+            v,
+            1.0 / (step * q),
+            settings.sparc_padlevel,
+            settings.sparc_cutoff_hz,
+            settings.sparc_amplitude,
+        ),
         speed_peaks=len(signal.find_peaks(v, prominence=settings.peak_prominence * v.max())[0]),
         normalized_jerk=_normalized_jerk(smooth[first : last + 1], step, duration, path),
         path_length_ratio=path / straight if straight > 1e-3 else None,
@@ -344,26 +364,11 @@ def measure(
     )
 
 
-def _sparc(v: FloatArray, step: float, settings: IndicatorSettings) -> float:
-    # the spectrum is needed only below 10 Hz: a filtered speed profile sampled at 1 kHz is
-    # decimated to about 100 Hz first (zero padding keeps the same frequency resolution)
-    q = max(1, int(0.01 / step)) if settings.filter == "butterworth" else 1
-    return sparc(
-        v[::q],
-        1.0 / (step * q),
-        settings.sparc_padlevel,
-        settings.sparc_cutoff_hz,
-        settings.sparc_amplitude,
-    )
-
-
 def _normalized_jerk(p: FloatArray, step: float, duration: float, path: float) -> float:
     if len(p) < 7 or path <= 0:
         return float("nan")
-    jerk = p
-    for _ in range(3):
-        jerk = np.gradient(jerk, step, axis=0)
-    integral = float(np.trapezoid(np.sum(jerk**2, axis=1), dx=step))
+    jerk = np.diff(p, n=3, axis=0) / step**3  # third differences, centred between samples
+    integral = float(np.sum(jerk**2) * step)
     return float(np.sqrt(0.5 * integral * duration**5 / path**2))
 
 

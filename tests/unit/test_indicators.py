@@ -101,7 +101,10 @@ def test_minimum_jerk_at_1khz_default_filter_within_half_a_percent(duration: flo
     assert m.duration_s == pytest.approx(duration, rel=0.005)
     assert m.speed_peaks == 1
     assert m.path_length_ratio == pytest.approx(1.0, abs=1e-3)
-    assert m.normalized_jerk == pytest.approx(np.sqrt(360), rel=0.03)
+    # a minimum-jerk reach starts and stops with a step of jerk, which the low-pass rounds
+    # off: the filtered normalised jerk is a few per cent under sqrt(360) for fast reaches
+    assert m.normalized_jerk == pytest.approx(np.sqrt(360), rel=0.05)
+    assert measure(t, p, NONE).normalized_jerk == pytest.approx(np.sqrt(360), rel=0.005)
     assert -1.8 < m.sparc < -1.4
 
 
