@@ -201,19 +201,41 @@ def indicators(
     ] = "butterworth",
     cutoff_hz: Annotated[float, typer.Option("--cutoff-hz", help="Butterworth cutoff [Hz].")] = 8.0,
     segmentation: Annotated[
-        str, typer.Option("--segmentation", help="window (default) or speed.")
+        str, typer.Option("--segmentation", help="window (default), speed or targets.")
     ] = "window",
+    start_mm: Annotated[
+        str | None, typer.Option("--start-mm", help="Start target of the left handle, 'x,y'.")
+    ] = None,
+    end_mm: Annotated[
+        str | None, typer.Option("--end-mm", help="End target of the left handle, 'x,y'.")
+    ] = None,
+    radius_mm: Annotated[float, typer.Option("--radius-mm", help="Target radius [mm].")] = 10.0,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
 ) -> None:
-    """Performance indicators of each round and side of a recording (Eq 12-14 and extras)."""
-    from rehabarm.indicators import IndicatorSettings, measure_recording
+    """Performance indicators of each round and side of a recording (Eq 12-14 and extras).
+
+    With --segmentation targets, --start-mm and --end-mm are the left handle's targets; the
+    right handle's are their mirror images (x -> -x).
+    """
+    from rehabarm.indicators import IndicatorSettings, Targets, measure_recording
     from rehabarm.recording import read_recording
 
     settings = IndicatorSettings.from_mapping(
         {"filter": filter_name, "cutoff_hz": cutoff_hz, "segmentation": segmentation},
         source="options",
     )
-    rounds = measure_recording(read_recording(recording_file), settings)
+    targets = None
+    if segmentation == "targets":
+        if start_mm is None or end_mm is None:
+            raise InputError("--segmentation targets needs --start-mm X,Y and --end-mm X,Y")
+        start, end = _point_mm(start_mm, "--start-mm"), _point_mm(end_mm, "--end-mm")
+        mirror = np.array([-1.0, 1.0])
+        targets = {
+            "left": Targets(tuple(start), tuple(end), radius_mm * 1e-3),
+            "right": Targets(tuple(start * mirror), tuple(end * mirror), radius_mm * 1e-3),
+            "": Targets(tuple(start), tuple(end), radius_mm * 1e-3),
+        }
+    rounds = measure_recording(read_recording(recording_file), settings, targets)
     if as_json:
         typer.echo(json.dumps([r.to_dict() for r in rounds]))
         return
@@ -225,6 +247,17 @@ def indicators(
             f"{m.smoothness:.3f}, duration {m.duration_s:.3f} s; SPARC {m.sparc:.2f}, "
             f"{m.speed_peaks} speed peak(s)"
         )
+
+
+def _point_mm(text: str, option: str) -> np.ndarray:
+    """'x,y' in millimetres -> metres."""
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != 2 or not np.isfinite(values).all():
+        raise InputError(f"{option}: {text!r}: expected two numbers 'x,y' in mm")
+    return np.asarray(values) * 1e-3
 
 
 @app.command()

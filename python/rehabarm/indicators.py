@@ -377,14 +377,18 @@ def measure_recording(
     settings: IndicatorSettings | None = None,
     targets: dict[str, Targets] | None = None,
 ) -> list[RoundIndicators]:
-    """Indicators of every round of every side of a recording (rounds in order)."""
+    """Indicators of every round of every side of a recording (rounds in order).
+
+    `targets` maps a side (``""`` for a recording without sides) to its targets, for
+    ``segmentation="targets"``.
+    """
     out = []
     for side, number, rows in recording.groups():
 
         def where(row: int, rows: NDArray[np.intp] = rows) -> str:
             return recording.where(int(rows[min(row, len(rows) - 1)]))
 
-        target = (targets or {}).get(side or "") if targets else None
+        target = (targets or {}).get(side or "")
         m = measure(recording.t_s[rows], recording.p_m[rows], settings, targets=target, where=where)
         out.append(RoundIndicators(side=side, round=number, indicators=m))
     return out

@@ -61,6 +61,33 @@ def test_indicators_raw_and_text(tmp_path: Path) -> None:
     assert "left round 1: peak speed 94." in text.stdout
 
 
+def test_segmentation_by_targets(tmp_path: Path) -> None:
+    path = recording(tmp_path / "rec.csv")
+    result = run(
+        "indicators",
+        str(path),
+        "--segmentation",
+        "targets",
+        "--start-mm",
+        "-400,200",
+        "--end-mm",
+        "-230,50",
+        "--radius-mm",
+        "5",
+        "--json",
+    )
+    assert result.returncode == 0, result.stderr
+    for r in json.loads(result.stdout):
+        full = PAPER_DURATIONS_S[r["round"] - 1]
+        assert 0.5 * full < r["duration_s"] < full  # the time inside the targets is cut off
+    missing = run("indicators", str(path), "--segmentation", "targets")
+    assert "needs --start-mm" in missing.stderr
+    bad = run(
+        "indicators", str(path), "--segmentation", "targets", "--start-mm", "1", "--end-mm", "2,3"
+    )
+    assert "--start-mm: '1': expected two numbers" in bad.stderr
+
+
 def test_a_plain_recording_without_rounds(tmp_path: Path) -> None:
     t = np.arange(0.0, 2.0, 0.01)
     s, _ = minimum_jerk(t, 200.0, 2.0)
