@@ -20,7 +20,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Strict, ValidationEr
 
 from rehabarm.errors import ConfigError
 
-__all__ = ["ConfigModel", "Range", "load_toml", "range_within", "within"]
+__all__ = ["ConfigModel", "Range", "Triple", "load_toml", "range_within", "within"]
 
 M = TypeVar("M", bound="ConfigModel")
 
@@ -120,6 +120,8 @@ def range_within(lo: float, hi: float, unit: str) -> AfterValidator:
 _StrictFloat = Annotated[float, Strict()]
 #: A ``[min, max]`` pair of floats, as TOML writes it (``[-60, 180]``: a list is accepted).
 Range = Annotated[tuple[_StrictFloat, _StrictFloat], Strict(False)]
+#: Three floats, one per indicator (a TOML list is accepted).
+Triple = Annotated[tuple[_StrictFloat, _StrictFloat, _StrictFloat], Strict(False)]
 
 
 # --- error mapping -------------------------------------------------------------------------

@@ -1,0 +1,313 @@
+"""Performance-based assistance: the difficulty level chosen by RBF networks and TOPSIS
+(Eq 20-26 of Miao et al. 2024).
+
+After each round the indicator errors of Eq 21, ``x = [dP, dS, dD] = desired - measured``, are
+recorded with the difficulty level ``k`` the round ran at. One :class:`~rehabarm.rbf.RBFNetwork`
+per indicator learns ``k -> expected error`` (the paper's "inverse functions"); a grid of
+candidate levels in the allowed range is scored by TOPSIS and the best becomes the next ``k``.
+
+**The reading of Eq 26** (the printed formula is garbled; see the paper notes). Each candidate's
+criteria are costs: how far its predicted error lies beyond the desired minimum error ``x*``
+(paper: 15 mm/s, 0.15, 0.5 s), ``c_i(k) = max(|f_i(k)| - x*_i, 0) / x*_i``, so that any error
+within ``x*`` is as good as none, weighted by ``lambda``. Candidates whose predicted error
+breaks a threshold of Eq 21 (``|f_i(k)| > thr_i``) are dropped. Among equals (all within
+``x*``), the candidate nearest the current ``k`` wins: the assistance does not move without a
+reason.
+
+**Trust region.** Gaussian networks fall to zero away from their data, which would read as
+"no error" there: only candidates within ``max_step`` of the levels already tried are scored.
+
+**Cold start and exploration.** From ``k0`` (paper: 0.1) until the history is informative
+(at least ``min_history`` rounds over a spread of ``min_spread`` in k), the next level is the
+proportional guess of the velocity admittance (the handle's speed is ``k`` times the hand's
+force, see the paper notes): ``k <- k * P_desired / P_measured``. Every move is limited to
+``max_step`` per round and to the allowed range.
+
+**Pre-training** (the paper's 1,200 groups of indicators from earlier sessions) is an array of
+levels and errors given to :meth:`DifficultyController.pretrain`; it joins the history.
+
+Every decision is kept, with its candidates' predicted errors, their costs and closeness, the
+chosen ``k`` and the reason, for storage and the dashboard.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from dataclasses import field as dataclass_field
+from typing import Annotated
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from pydantic import Field, model_validator
+
+from rehabarm.config import ConfigModel, Range, Triple, range_within, within
+from rehabarm.errors import InputError
+from rehabarm.rbf import RBFNetwork
+
+__all__ = ["INDICATORS", "ControllerSettings", "Decision", "DifficultyController", "topsis"]
+
+#: The three indicators of Eq 20-21, in order: peak speed [m/s], smoothness [1], duration [s].
+INDICATORS = ("peak_speed_m_s", "smoothness", "duration_s")
+FloatArray = NDArray[np.float64]
+
+
+def topsis(matrix: ArrayLike, weights: ArrayLike, benefit: ArrayLike) -> FloatArray:
+    """Closeness of each alternative to the ideal solution by classical TOPSIS (Hwang & Yoon 1981).
+
+    Vector normalisation of each criterion (column), weighted; the ideal solution takes each
+    criterion's best value (largest for a benefit, smallest for a cost), the anti-ideal its
+    worst; closeness ``D- / (D+ + D-)``, higher is better. A criterion whose column is all
+    zero cannot tell alternatives apart and counts for nothing; an alternative that is both the
+    ideal and the anti-ideal (all alternatives equal) has closeness 1.
+
+    Parameters
+    ----------
+    matrix : (alternatives, criteria) array, finite
+    weights : (criteria,) array, finite, non-negative, with a positive sum (normalised to 1)
+    benefit : (criteria,) bool array, True where larger is better
+
+    Examples
+    --------
+    >>> topsis([[1, 2], [2, 1], [3, 3]], [0.5, 0.5], [True, False]).round(3).tolist()
+    [0.447, 0.577, 0.5]
+    """
+    m = np.asarray(matrix, dtype=float)
+    w = np.asarray(weights, dtype=float).reshape(-1)
+    b = np.asarray(benefit, dtype=bool).reshape(-1)
+    if m.ndim != 2 or m.shape[0] < 1:
+        raise InputError(f"matrix: expected shape (alternatives, criteria), got {m.shape}")
+    if w.shape != (m.shape[1],) or b.shape != (m.shape[1],):
+        raise InputError(
+            f"weights and benefit: expected {m.shape[1]} values each, got {w.size} and {b.size}"
+        )
+    if not np.isfinite(m).all():
+        raise InputError("matrix: expected finite values (found NaN or infinity)")
+    if not np.isfinite(w).all() or (w < 0).any() or not w.sum() > 0:
+        raise InputError(f"weights = {w.tolist()}: expected finite values >= 0 with a sum > 0")
+    norm = np.sqrt(np.sum(m**2, axis=0))
+    r = np.divide(m, norm, out=np.zeros_like(m), where=norm > 0)
+    v = r * (w / w.sum())
+    ideal = np.where(b, v.max(axis=0), v.min(axis=0))
+    anti = np.where(b, v.min(axis=0), v.max(axis=0))
+    d_plus = np.sqrt(np.sum((v - ideal) ** 2, axis=1))
+    d_minus = np.sqrt(np.sum((v - anti) ** 2, axis=1))
+    total = d_plus + d_minus
+    return np.divide(d_minus, total, out=np.ones_like(total), where=total > 0)
+
+
+class ControllerSettings(ConfigModel):
+    """Settings of the difficulty controller (defaults: the paper's second experiment)."""
+
+    k_range: Annotated[Range, range_within(0.0, 10.0, "(m/s)/N")] = Field(
+        (0.0, 0.12), description="allowed difficulty levels (the paper's [0, 0.12])"
+    )
+    k0: Annotated[float, within(0.0, 10.0, "(m/s)/N")] = Field(
+        0.1, description="cold-start level (paper: 0.1)"
+    )
+    candidates: Annotated[int, within(3, 10_001, "levels")] = Field(
+        121, description="candidate levels on a uniform grid over k_range"
+    )
+    desired_min_error: Triple = Field(
+        (0.015, 0.15, 0.5), description="x* of Eq 26 [m/s, 1, s]: 15 mm/s, 0.15, 0.5 s"
+    )
+    thresholds: Triple = Field(
+        (0.1, 0.3, 2.0), description="P_thr, S_thr, D_thr of Eq 21 [m/s, 1, s]"
+    )
+    weights: Triple = Field((1.0, 1.0, 1.0), description="lambda of Eq 26, one per indicator")
+    max_step: Annotated[float, within(1e-6, 10.0, "(m/s)/N per round")] = Field(
+        0.02, description="largest change of k between rounds"
+    )
+    min_history: Annotated[int, within(2, 1000, "rounds")] = Field(
+        4, description="rounds before the networks are used"
+    )
+    min_spread: Annotated[float, within(0.0, 10.0, "(m/s)/N")] = Field(
+        0.01, description="spread of k the history must cover before the networks are used"
+    )
+    n_nodes: Annotated[int, within(1, 200, "nodes")] = Field(20, description="RBF nodes (Eq 22)")
+    alpha: Annotated[float, within(0.0, 1.0, "relative")] = Field(
+        1e-6, description="ridge regularisation of the networks"
+    )
+
+    @model_validator(mode="after")
+    def _consistent(self) -> ControllerSettings:
+        lo, hi = self.k_range
+        if not lo <= self.k0 <= hi:
+            raise ValueError(f"k0 = {self.k0:g}: expected within k_range [{lo:g}, {hi:g}]")
+        if not hi > lo:
+            raise ValueError(f"k_range [{lo:g}, {hi:g}]: expected min < max")
+        w = np.asarray(self.weights)
+        if not (np.isfinite(w).all() and (w >= 0).all() and w.sum() > 0):
+            raise ValueError(f"weights {list(self.weights)}: expected values >= 0, sum > 0")
+        for name in ("desired_min_error", "thresholds"):
+            values = np.asarray(getattr(self, name))
+            if not (values > 0).all():
+                raise ValueError(f"{name} {list(values)}: expected three values > 0")
+        if not (np.asarray(self.thresholds) >= np.asarray(self.desired_min_error)).all():
+            raise ValueError("thresholds: expected each >= its desired_min_error (x*)")
+        return self
+
+
+@dataclass(frozen=True)
+class Decision:
+    """One between-round decision, explained."""
+
+    round: int  #: rounds recorded when it was made
+    k_used: float  #: level of the round just finished
+    errors: tuple[float, float, float]  #: its errors [dP m/s, dS, dD s]
+    k_next: float  #: the chosen level
+    reason: str  #: why, in words
+    mode: str  #: "explore" (cold start) or "topsis"
+    candidates: FloatArray | None = None  #: (C,) candidate levels
+    predicted: FloatArray | None = None  #: (C, 3) predicted errors
+    cost: FloatArray | None = None  #: (C, 3) criteria given to TOPSIS
+    feasible: NDArray[np.bool_] | None = None  #: (C,) within the Eq 21 thresholds
+    closeness: FloatArray | None = None  #: (C,) TOPSIS closeness (0 where infeasible)
+
+
+def _errors(errors: ArrayLike, where: str) -> FloatArray:
+    e = np.asarray(errors, dtype=float).reshape(-1)
+    if e.shape != (3,):
+        raise InputError(f"{where}: expected the 3 errors [dP, dS, dD], got {e.size} values")
+    if not np.isfinite(e).all():
+        raise InputError(f"{where}: errors {e.tolist()} are not all finite")
+    return e
+
+
+@dataclass
+class DifficultyController:
+    """Chooses each next round's difficulty level k for one side and one task (Eq 20-26).
+
+    Parameters
+    ----------
+    desired_peak_speed_m_s : float
+        The task's desired peak speed (Eq 18), used by the exploration.
+    settings : ControllerSettings
+
+    Examples
+    --------
+    >>> c = DifficultyController(0.17)
+    >>> c.k_
+    0.1
+    >>> c.update(0.1, [0.05, 0.02, -0.3]).mode     # too slow: explore upwards
+    'explore'
+    """
+
+    desired_peak_speed_m_s: float
+    settings: ControllerSettings = dataclass_field(default_factory=ControllerSettings)
+    history_k_: list[float] = dataclass_field(default_factory=list, init=False)
+    history_errors_: list[tuple[float, float, float]] = dataclass_field(
+        default_factory=list, init=False
+    )
+    decisions_: list[Decision] = dataclass_field(default_factory=list, init=False)
+    pretrained_: int = dataclass_field(default=0, init=False)
+
+    def __post_init__(self) -> None:
+        p = self.desired_peak_speed_m_s
+        if not (np.isfinite(p) and p > 0):
+            raise InputError(f"desired_peak_speed_m_s = {p!r}: expected a finite value > 0")
+
+    @property
+    def k_(self) -> float:
+        """The level to run the next round at."""
+        return self.decisions_[-1].k_next if self.decisions_ else self.settings.k0
+
+    def candidates(self) -> FloatArray:
+        """The candidate levels, a uniform grid over ``k_range``."""
+        lo, hi = self.settings.k_range
+        return np.linspace(lo, hi, self.settings.candidates)
+
+    def pretrain(self, k: ArrayLike, errors: ArrayLike) -> DifficultyController:
+        """Add earlier rounds (levels (n,), errors (n, 3)) to the history; checked whole first."""
+        ks = np.asarray(k, dtype=float).reshape(-1)
+        es = np.asarray(errors, dtype=float)
+        if es.shape != (len(ks), 3):
+            raise InputError(f"pretrain: expected errors of shape ({len(ks)}, 3), got {es.shape}")
+        lo, hi = self.settings.k_range
+        bad = np.flatnonzero(~np.isfinite(ks) | (ks < lo) | (ks > hi) | ~np.isfinite(es).all(1))
+        if bad.size:
+            i = int(bad[0])
+            raise InputError(
+                f"pretrain row {i}: k = {ks[i]!r}, errors = {es[i].tolist()}: "
+                f"expected finite errors and k within [{lo:g}, {hi:g}]"
+            )
+        self.history_k_ += ks.tolist()
+        self.history_errors_ += [tuple(row) for row in es.tolist()]
+        self.pretrained_ += len(ks)
+        return self
+
+    def update(self, k: float, errors: ArrayLike) -> Decision:
+        """Record a finished round (its level and errors, Eq 21) and choose the next level.
+
+        A round with non-finite or missing errors, or a level out of range, is refused and
+        leaves the controller as it was.
+        """
+        lo, hi = self.settings.k_range
+        if not (np.isfinite(k) and lo <= k <= hi):
+            raise InputError(f"k = {k!r}: expected a level within [{lo:g}, {hi:g}]")
+        e = _errors(errors, f"round {len(self.history_k_) - self.pretrained_}")
+        self.history_k_.append(float(k))
+        self.history_errors_.append((float(e[0]), float(e[1]), float(e[2])))
+        decision = self._decide(float(k), e)
+        self.decisions_.append(decision)
+        return decision
+
+    def _informative(self) -> bool:
+        ks = np.asarray(self.history_k_)
+        return len(ks) >= self.settings.min_history and np.ptp(ks) >= self.settings.min_spread
+
+    def _limit(self, k: float, target: float) -> tuple[float, str]:
+        lo, hi = self.settings.k_range
+        step = self.settings.max_step
+        limited = float(np.clip(np.clip(target, k - step, k + step), lo, hi))
+        note = "" if np.isclose(limited, target) else f", limited to {limited:.4f} (max step)"
+        return limited, note
+
+    def _decide(self, k: float, e: FloatArray) -> Decision:
+        s = self.settings
+        n = len(self.history_k_)
+        x_star = np.asarray(s.desired_min_error)
+        if not self._informative():
+            measured = self.desired_peak_speed_m_s - e[0]
+            if measured <= 1e-6:
+                target = k + s.max_step
+                why = "no measurable speed"
+            else:
+                target = k * self.desired_peak_speed_m_s / measured
+                why = f"peak speed {measured * 1e3:.1f} of {self.desired_peak_speed_m_s * 1e3:.1f}"
+            k_next, note = self._limit(k, target)
+            return Decision(
+                n, k, tuple(e), k_next, f"explore: {why} mm/s, k <- k P_d / P{note}", "explore"
+            )
+        ks = np.asarray(self.history_k_)[:, None]
+        errs = np.asarray(self.history_errors_)
+        grid = self.candidates()
+        # a trust region: Gaussian networks fall to zero away from their data, which would
+        # read as "no error" there; only levels within max_step of those tried are candidates
+        tried = (grid >= ks.min() - s.max_step) & (grid <= ks.max() + s.max_step)
+        predicted = np.column_stack(
+            [
+                RBFNetwork(n_nodes=s.n_nodes, alpha=s.alpha)
+                .fit(ks, errs[:, i])
+                .predict(grid[:, None])
+                for i in range(3)
+            ]
+        )
+        cost = np.maximum(np.abs(predicted) - x_star, 0.0) / x_star
+        feasible = np.all(np.abs(predicted) <= np.asarray(s.thresholds), axis=1) & tried
+        pool = feasible if feasible.any() else tried
+        closeness = np.zeros(len(grid))
+        closeness[pool] = topsis(cost[pool], s.weights, [False, False, False])
+        best = np.flatnonzero(np.isclose(closeness, closeness.max(), rtol=0, atol=1e-12))
+        pick = int(best[np.argmin(np.abs(grid[best] - k))])  # among equals, the nearest
+        k_next, note = self._limit(k, float(grid[pick]))
+        within = bool(np.all(cost[pick] == 0.0))
+        why = (
+            f"TOPSIS: candidate {grid[pick]:.4f} (closeness {closeness[pick]:.3f}; predicted "
+            f"errors {predicted[pick, 0] * 1e3:.1f} mm/s, {predicted[pick, 1]:.3f}, "
+            f"{predicted[pick, 2]:.2f} s{', all within x*' if within else ''})"
+        )
+        if not feasible.any():
+            why += "; no candidate within the Eq 21 thresholds, best of all taken"
+        return Decision(
+            n, k, tuple(e), k_next, why + note, "topsis", grid, predicted, cost, feasible, closeness
+        )
