@@ -60,6 +60,7 @@ bench: install $(STAMPS)/bench-deps
 	$(PY) bench/bench_workspace.py
 	$(PY) bench/bench_field.py
 	$(PY) bench/bench_indicators.py
+	$(PY) bench/bench_difficulty.py
 
 clean:
 	rm -rf $(VENV) target out

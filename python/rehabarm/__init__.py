@@ -2,8 +2,8 @@
 
 Implements Miao et al. 2024 (Front. Neurosci. 18:1473755): a subject-specific workspace from a
 7-DOF arm model (Eq 1-4), the compliant repulsive field at its boundary with the learning of
-its eta (Eq 5-11), and, in later modules, the performance indicators and the adaptive
-assistance.
+its eta (Eq 5-11), the performance indicators and their desired values (Eq 12-19), and the
+RBF network with TOPSIS that chooses the difficulty level (Eq 20-26).
 
 The compiled real-time core is :mod:`rehabarm._core`; importing rehabarm checks that it was
 built from the same version as this Python code.
@@ -12,8 +12,12 @@ built from the same version as this Python code.
 from rehabarm import _core
 from rehabarm.arm import ArmModel, arm_model
 from rehabarm.constraint import EtaDecision, EtaLearner, RepulsiveField
+from rehabarm.desired import DesiredIndicators, desired_indicators
+from rehabarm.difficulty import ControllerSettings, Decision, DifficultyController, topsis
 from rehabarm.errors import BoundaryError, ConfigError, InputError, RehabarmError, WorkspaceError
+from rehabarm.indicators import IndicatorSettings, Indicators, measure
 from rehabarm.kinematics import DHChain
+from rehabarm.rbf import RBFNetwork
 from rehabarm.setup import Setup
 from rehabarm.subject import JOINTS, SIDES, JointRanges, Subject
 from rehabarm.workspace import (
@@ -38,11 +42,18 @@ __all__ = [
     "ArmModel",
     "BoundaryError",
     "ConfigError",
+    "ControllerSettings",
     "DHChain",
+    "Decision",
+    "DesiredIndicators",
+    "DifficultyController",
     "EtaDecision",
     "EtaLearner",
+    "IndicatorSettings",
+    "Indicators",
     "InputError",
     "JointRanges",
+    "RBFNetwork",
     "RehabarmError",
     "RepulsiveField",
     "Setup",
@@ -53,6 +64,9 @@ __all__ = [
     "arm_model",
     "build_workspace",
     "build_workspaces",
+    "desired_indicators",
     "load_workspaces",
+    "measure",
     "save_workspaces",
+    "topsis",
 ]

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from dataclasses import field as dataclass_field
-from typing import Annotated
+from typing import Annotated, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -163,6 +163,21 @@ class Decision:
     feasible: NDArray[np.bool_] | None = None  #: (C,) within the Eq 21 thresholds
     closeness: FloatArray | None = None  #: (C,) TOPSIS closeness (0 where infeasible)
 
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-able record (arrays as lists) for storage and the dashboard."""
+        out: dict[str, Any] = {
+            "round": self.round,
+            "k_used": self.k_used,
+            "errors": dict(zip(INDICATORS, self.errors, strict=True)),
+            "k_next": self.k_next,
+            "reason": self.reason,
+            "mode": self.mode,
+        }
+        for name in ("candidates", "predicted", "cost", "feasible", "closeness"):
+            value = getattr(self, name)
+            out[name] = None if value is None else np.asarray(value).tolist()
+        return out
+
 
 def _errors(errors: ArrayLike, where: str) -> FloatArray:
     e = np.asarray(errors, dtype=float).reshape(-1)
@@ -284,14 +299,10 @@ class DifficultyController:
         # a trust region: Gaussian networks fall to zero away from their data, which would
         # read as "no error" there; only levels within max_step of those tried are candidates
         tried = (grid >= ks.min() - s.max_step) & (grid <= ks.max() + s.max_step)
-        predicted = np.column_stack(
-            [
-                RBFNetwork(n_nodes=s.n_nodes, alpha=s.alpha)
-                .fit(ks, errs[:, i])
-                .predict(grid[:, None])
-                for i in range(3)
-            ]
-        )
+        # the three networks of Eq 22 share their input (k), hence their centres and width:
+        # one fit with three outputs is the three networks at a third of the cost
+        net = RBFNetwork(n_nodes=s.n_nodes, alpha=s.alpha).fit(ks, errs)
+        predicted = net.predict(grid[:, None])
         cost = np.maximum(np.abs(predicted) - x_star, 0.0) / x_star
         feasible = np.all(np.abs(predicted) <= np.asarray(s.thresholds), axis=1) & tried
         pool = feasible if feasible.any() else tried

@@ -99,7 +99,7 @@ class RBFNetwork(RegressorMixin, BaseEstimator):
         if n == len(distinct):
             centers = distinct
         else:
-            km = KMeans(n_clusters=n, n_init=10, random_state=self.random_state).fit(x)
+            km = KMeans(n_clusters=n, n_init=1, random_state=self.random_state).fit(x)
             centers = km.cluster_centers_
         self.centers_ = centers
         self.n_nodes_ = len(centers)
@@ -110,7 +110,10 @@ class RBFNetwork(RegressorMixin, BaseEstimator):
         else:
             self.width_ = 1.0
         phi = self._design(x)
-        self.condition_ = float(np.linalg.cond(phi)) if len(phi) else float("inf")
+        # singular values of the small triangular factor: those of Phi, without an SVD of Phi
+        r = np.linalg.qr(phi, mode="r") if len(phi) >= phi.shape[1] else phi
+        sv = np.linalg.svd(r, compute_uv=False)
+        self.condition_ = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
         if self.alpha > 0:
             gram = phi.T @ phi
             ridge = self.alpha * np.trace(gram) / len(gram)

@@ -282,3 +282,15 @@ def test_bad_rounds_are_refused_and_do_not_corrupt_the_model() -> None:
 def test_bad_controller_settings(data: dict, message: str) -> None:
     with pytest.raises(ConfigError, match=message):
         ControllerSettings.from_mapping(data)
+
+
+def test_decision_records_are_json() -> None:
+    import json
+
+    c = run_task(1.5, seed=8)
+    records = [d.to_dict() for d in c.decisions_]
+    text = json.dumps(records)
+    back = json.loads(text)
+    assert back[-1]["k_next"] == pytest.approx(c.k_)
+    assert set(back[-1]["errors"]) == {"peak_speed_m_s", "smoothness", "duration_s"}
+    assert any(r["closeness"] is not None and len(r["closeness"]) == 121 for r in back)
