@@ -15,7 +15,7 @@ from rehabarm.constraint import EtaDecision, EtaLearner, RepulsiveField
 from rehabarm.desired import DesiredIndicators, desired_indicators
 from rehabarm.difficulty import ControllerSettings, Decision, DifficultyController, topsis
 from rehabarm.errors import BoundaryError, ConfigError, InputError, RehabarmError, WorkspaceError
-from rehabarm.indicators import IndicatorSettings, Indicators, measure
+from rehabarm.indicators import Indicators, IndicatorSettings, measure
 from rehabarm.kinematics import DHChain
 from rehabarm.rbf import RBFNetwork
 from rehabarm.setup import Setup

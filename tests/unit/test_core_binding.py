@@ -23,3 +23,9 @@ def test_typed_package_ships_its_stub() -> None:
     here = Path(rehabarm.__file__).parent
     assert (here / "py.typed").is_file()
     assert (here / "_core.pyi").is_file()
+
+
+def test_public_api_names_resolve() -> None:
+    missing = [name for name in rehabarm.__all__ if not hasattr(rehabarm, name)]
+    assert missing == []
+    assert rehabarm.__all__ == sorted(rehabarm.__all__, key=lambda n: (not n.isupper(), n))
