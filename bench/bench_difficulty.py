@@ -10,19 +10,15 @@ decisions each. Run: ``make bench``.
 
 from __future__ import annotations
 
-import datetime as dt
-import json
-import os
 import statistics
 import time
-from pathlib import Path
 
 import numpy as np
 from scipy.interpolate import RBFInterpolator
 
+import benchlib
 from rehabarm.difficulty import DifficultyController, topsis
 
-RESULTS = Path(__file__).resolve().parents[1] / "bench" / "results"
 REPEATS = 30
 L = 0.22672
 
@@ -69,8 +65,7 @@ def main() -> None:
     mine = statistics.median(ours(k, errors) for _ in range(REPEATS))
     theirs = statistics.median(peer(k, errors) for _ in range(REPEATS))
     record = {
-        "date": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
-        "openblas_coretype": os.environ.get("OPENBLAS_CORETYPE", "not set"),
+        **benchlib.environment(),
         "history": len(k),
         "candidates": 121,
         "rehabarm_decision_median_ms": mine,
@@ -78,8 +73,7 @@ def main() -> None:
         "ratio_peer_over_rehabarm": theirs / mine,
         "goal_under_20_ms": mine < 20.0,
     }
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    (RESULTS / "difficulty.json").write_text(json.dumps(record, indent=2) + "\n")
+    benchlib.write_results("difficulty", record)
     print(
         f"difficulty decision, 1200-round history, 121 candidates ({record['date']}, "
         f"OPENBLAS_CORETYPE {record['openblas_coretype']}), median of {REPEATS}"

@@ -24,23 +24,19 @@ Run: ``make bench`` or ``.venv/bin/python bench/bench_field.py``. Figures go to 
 
 from __future__ import annotations
 
-import datetime as dt
 import json
-import os
 import statistics
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import shapely
 from shapely.geometry import LineString, Point, Polygon
 
+import benchlib
 from rehabarm.constraint import RepulsiveField
 
-ROOT = Path(__file__).resolve().parents[1]
-RESULTS = ROOT / "bench" / "results"
 BENCH_ID = "field_query_both_handles_1000_vertices"
 ETA, D0 = 530.0, 0.1
 SEED = 0
@@ -148,8 +144,8 @@ def rust_median_ns() -> float:
         "4",
         BENCH_ID,
     ]
-    subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True, text=True)
-    estimates = ROOT / "target" / "criterion" / BENCH_ID / "new" / "estimates.json"
+    subprocess.run(cmd, cwd=benchlib.REPO, check=True, capture_output=True, text=True)
+    estimates = benchlib.REPO / "target" / "criterion" / BENCH_ID / "new" / "estimates.json"
     return float(json.loads(estimates.read_text())["median"]["point_estimate"])
 
 
@@ -188,8 +184,7 @@ def main() -> None:
     plain = numpy_median_ns([v, right_v], queries(5000))
     api = python_api_ns_per_point(left, right, 100_000)
     record = {
-        "date": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
-        "openblas_coretype": os.environ.get("OPENBLAS_CORETYPE", "not set"),
+        **benchlib.environment(),
         "shapely": shapely.__version__,
         "numpy": np.__version__,
         "agreement_m": worst,
@@ -201,8 +196,7 @@ def main() -> None:
         "ratio_shapely_over_rust": peer / rust,
         "goal_under_1_us": rust < 1000.0,
     }
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    (RESULTS / "field.json").write_text(json.dumps(record, indent=2) + "\n")
+    benchlib.write_results("field", record)
     print(
         f"field query, both handles, 1000-vertex boundary ({record['date']}, "
         f"OPENBLAS_CORETYPE {record['openblas_coretype']}); agreement {worst:.1e} m"

@@ -12,20 +12,16 @@ three indicators (checked before timing). Median of 200 runs each. Run: ``make b
 
 from __future__ import annotations
 
-import datetime as dt
-import json
-import os
 import statistics
 import time
-from pathlib import Path
 
 import numpy as np
 from scipy import signal
 
+import benchlib
 from rehabarm.desired import minimum_jerk
 from rehabarm.indicators import measure
 
-RESULTS = Path(__file__).resolve().parents[1] / "bench" / "results"
 REPEATS = 200
 
 
@@ -66,16 +62,14 @@ def main() -> None:
     rehabarm_us = median_us(measure, t, p)
     scipy_us = median_us(plain_scipy, t, p)
     record = {
-        "date": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
-        "openblas_coretype": os.environ.get("OPENBLAS_CORETYPE", "not set"),
+        **benchlib.environment(),
         "samples": len(t),
         "rehabarm_median_us": rehabarm_us,
         "plain_scipy_median_us": scipy_us,
         "ratio_rehabarm_over_scipy": rehabarm_us / scipy_us,
         "goal_under_2_ms": rehabarm_us < 2000.0,
     }
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    (RESULTS / "indicators.json").write_text(json.dumps(record, indent=2) + "\n")
+    benchlib.write_results("indicators", record)
     print(
         f"indicators of a 10 s round at 1 kHz ({record['date']}, OPENBLAS_CORETYPE "
         f"{record['openblas_coretype']}), median of {REPEATS}"

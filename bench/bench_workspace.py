@@ -25,17 +25,11 @@ bench/bench_workspace.py``).
 
 from __future__ import annotations
 
-import datetime as dt
-import json
-import os
-import platform
 import statistics
-import subprocess
 import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -43,7 +37,7 @@ import pinocchio as pin
 import roboticstoolbox as rtb
 from spatialmath import SE3
 
-import rehabarm
+import benchlib
 from rehabarm import ArmModel, Setup, Subject, arm_model, build_workspace, build_workspaces
 from rehabarm.kinematics import DHChain
 from rehabarm.workspace import section_points
@@ -56,8 +50,6 @@ CHECK_TOL = 1e-9
 SLAB_HALF_M = 0.005
 FK_REPEATS = 5
 BUILD_REPEATS = 3
-RESULTS = Path(__file__).resolve().parent / "results" / "workspace.json"
-REPO = Path(__file__).resolve().parent.parent
 
 Array = np.ndarray
 
@@ -294,62 +286,9 @@ def time_sections(rng: np.random.Generator) -> dict[str, dict[str, float]]:
 # --- the record -------------------------------------------------------------------------------
 
 
-def cpu_model() -> str:
-    """The CPU's model name from /proc/cpuinfo ("unknown" elsewhere)."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return "unknown"
-
-
-def git_state() -> str:
-    """HEAD of the checkout, with "+local changes" when the tree is dirty."""
-    try:
-        head = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True, text=True
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain"], cwd=REPO, capture_output=True, text=True
-        ).stdout.strip()
-    except OSError:
-        return "unknown"
-    return f"{head or 'unknown'}{' +local changes' if dirty else ''}"
-
-
-def cpu_seconds() -> tuple[float, float]:
-    """Busy CPU seconds of the machine (/proc/stat; NaN elsewhere) and of this process."""
-    own = os.times()
-    try:
-        jiffies = [int(v) for v in Path("/proc/stat").read_text().split()[1:9]]
-        machine = (sum(jiffies) - jiffies[3] - jiffies[4]) / os.sysconf("SC_CLK_TCK")
-    except (OSError, ValueError):
-        machine = float("nan")
-    return machine, own.user + own.system + own.children_user + own.children_system
-
-
-def other_cpu_share(start: tuple[float, float], wall_s: float) -> float:
-    """Fraction of the machine's CPU time that other processes used since `start`."""
-    machine, own = (end - begin for end, begin in zip(cpu_seconds(), start, strict=True))
-    return max(0.0, machine - own) / (wall_s * (os.cpu_count() or 1))
-
-
 def environment() -> dict[str, Any]:
     """Versions, machine and settings that the figures depend on."""
-    return {
-        "date": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "rehabarm": rehabarm.__version__,
-        "rehabarm_source": git_state(),
-        "pinocchio": pin.__version__,
-        "roboticstoolbox": rtb.__version__,
-        "cpu": cpu_model(),
-        "cpu_count": os.cpu_count(),
-        "openblas_coretype": os.environ.get("OPENBLAS_CORETYPE", "not set"),
-    }
+    return benchlib.environment(pinocchio=pin.__version__, roboticstoolbox=rtb.__version__)
 
 
 def fk_ratios(rows: dict[str, FkRow]) -> dict[str, dict[str, float]]:
@@ -429,7 +368,7 @@ def print_report(record: dict[str, Any], rows: dict[str, FkRow]) -> None:
 
 
 def main() -> None:
-    env, cpu_start, wall_start = environment(), cpu_seconds(), time.perf_counter()
+    env, cpu_start, wall_start = environment(), benchlib.cpu_seconds(), time.perf_counter()
     rng = np.random.default_rng(SEED)
     chain = left_arm().chain
     robot, peer = rtb_robot(chain), PinChain.from_dh(chain)
@@ -440,7 +379,9 @@ def main() -> None:
     record = {
         "environment": {
             **env,
-            "other_cpu_share": other_cpu_share(cpu_start, time.perf_counter() - wall_start),
+            "other_cpu_share": benchlib.other_cpu_share(
+                cpu_start, time.perf_counter() - wall_start
+            ),
         },
         "method": {
             "fk": f"best of {FK_REPEATS} runs",
@@ -455,9 +396,8 @@ def main() -> None:
         "goals": goals(rows, builds),
     }
     print_report(record, rows)
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
-    print(f"\nwrote {RESULTS.relative_to(REPO)}", file=sys.stderr)
+    path = benchlib.write_results("workspace", record)
+    print(f"\nwrote {path.relative_to(benchlib.REPO)}", file=sys.stderr)
 
 
 if __name__ == "__main__":
