@@ -9,7 +9,8 @@ The paper's indicators (Miao et al. 2024, after Bosecker et al. 2010), for one r
 
 Finite differences of real sensor data amplify noise (0.2 mm of position noise at 1 kHz is
 about 280 mm/s of speed noise), so by default the trajectory is first low-pass filtered with a
-zero-phase Butterworth filter (``scipy.signal.sosfiltfilt``; order 2 per pass, so 4th order
+zero-phase Butterworth filter (``scipy.signal.sosfiltfilt``'s procedure, with the design and
+initial conditions computed once per rate; order 2 per pass, so 4th order
 overall, cutoff 8 Hz: the motor-control habit, e.g. Winter 2009) on a uniform time grid (an
 irregular recording is resampled by a cubic spline, at the step nearest its median interval
 that spans it exactly), and Eq 12-14 are applied to the filtered samples.
@@ -218,22 +219,34 @@ def _lowpass(p: FloatArray, step: float, settings: IndicatorSettings, where: Any
             f"{where(0)}: cutoff {settings.cutoff_hz:g} Hz is not below the Nyquist "
             f"frequency {0.5 * fs:g} Hz of this {fs:g} Hz recording"
         )
-    sos = _butter(settings.order, settings.cutoff_hz, fs).copy()  # scipy wants it writable
-    pad = 3 * (2 * len(sos) + 1)
+    sos, zi, pad = _butter(settings.order, settings.cutoff_hz, fs)
     if len(p) <= pad:
         raise InputError(
             f"{where(0)}: {len(p)} samples are too few for the filter (more than "
             f"{pad} needed): use filter='none'"
         )
-    return signal.sosfiltfilt(sos, np.ascontiguousarray(p.T), axis=-1).T
+    return _sosfiltfilt(sos, zi, np.ascontiguousarray(p.T), pad).T
 
 
 @lru_cache(maxsize=32)
-def _butter(order: int, cutoff_hz: float, fs_hz: float) -> FloatArray:
-    """The filter design, once per (order, cutoff, rate): designing costs as much as filtering."""
+def _butter(order: int, cutoff_hz: float, fs_hz: float) -> tuple[FloatArray, FloatArray, int]:
+    """The filter design, its steady-state initial conditions and sosfiltfilt's default padding,
+    once per (order, cutoff, rate): computing them costs as much as filtering a 10 s round."""
     sos = signal.butter(order, cutoff_hz, fs=fs_hz, output="sos")
-    sos.setflags(write=False)
-    return sos
+    zeros = min(int((sos[:, 2] == 0).sum()), int((sos[:, 5] == 0).sum()))
+    return sos, signal.sosfilt_zi(sos), 3 * (2 * len(sos) + 1 - zeros)
+
+
+def _sosfiltfilt(sos: FloatArray, zi: FloatArray, x: FloatArray, pad: int) -> FloatArray:
+    """``scipy.signal.sosfiltfilt(sos, x, axis=-1)`` (odd padding of `pad` samples) with the
+    initial conditions `zi` computed once; equal to it to rounding (tested)."""
+    ext = np.concatenate(
+        [2 * x[:, :1] - x[:, pad:0:-1], x, 2 * x[:, -1:] - x[:, -2 : -pad - 2 : -1]], axis=1
+    )
+    zi_rows = zi[:, None, :]  # (sections, 1, 2), broadcast over the rows of x
+    y, _ = signal.sosfilt(sos, ext, axis=-1, zi=zi_rows * ext[None, :, :1])
+    y, _ = signal.sosfilt(sos, y[:, ::-1], axis=-1, zi=zi_rows * y[None, :, -1:])
+    return np.ascontiguousarray(y[:, ::-1][:, pad:-pad])
 
 
 def _window(

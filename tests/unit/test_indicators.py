@@ -242,3 +242,15 @@ def test_settings_are_validated() -> None:
         IndicatorSettings(cutoff_hz=0.0)
     with pytest.raises(ConfigError, match="filter"):
         IndicatorSettings.from_mapping({"filter": "kalman"})
+
+
+@pytest.mark.parametrize(("order", "cutoff"), [(1, 5.0), (2, 8.0), (4, 12.0)])
+def test_the_filter_is_scipys_sosfiltfilt(order: int, cutoff: float) -> None:
+    from scipy import signal
+
+    from rehabarm.indicators import _butter, _sosfiltfilt
+
+    sos, zi, pad = _butter(order, cutoff, 1000.0)
+    x = np.random.default_rng(order).normal(size=(3, 2001)).cumsum(axis=1)
+    expected = signal.sosfiltfilt(sos, x, axis=-1)
+    np.testing.assert_allclose(_sosfiltfilt(sos, zi, x, pad), expected, rtol=0, atol=1e-12)
