@@ -32,6 +32,7 @@ from scipy.spatial.distance import cdist, pdist
 from sklearn.base import BaseEstimator, RegressorMixin
 from sklearn.cluster import KMeans
 from sklearn.utils.validation import check_is_fitted, validate_data
+from threadpoolctl import threadpool_limits
 
 __all__ = ["RBFNetwork"]
 
@@ -99,7 +100,10 @@ class RBFNetwork(RegressorMixin, BaseEstimator):
         if n == len(distinct):
             centers = distinct
         else:
-            km = KMeans(n_clusters=n, n_init=1, random_state=self.random_state).fit(x)
+            # one thread: on a few thousand points OpenMP's start-up costs more than it saves
+            # (5 ms single-threaded, 8-15 ms with two threads here)
+            with threadpool_limits(limits=1, user_api="openmp"):
+                km = KMeans(n_clusters=n, n_init=1, random_state=self.random_state).fit(x)
             centers = km.cluster_centers_
         self.centers_ = centers
         self.n_nodes_ = len(centers)
