@@ -61,6 +61,14 @@ pub enum CoreError {
     /// for a valid boundary; reported rather than assumed).
     #[error("no boundary crossing found on the line through the reference point and the position")]
     NoCrossing,
+    /// An input value (a force, a time) is NaN or infinite.
+    #[error("{name} = {value} is not finite")]
+    NonFiniteValue {
+        /// Name with unit, e.g. `"force_n"`.
+        name: &'static str,
+        /// The value given.
+        value: f64,
+    },
     /// A queried position is NaN or infinite.
     #[error("position ({x}, {y}) is not finite: expected finite coordinates [m]")]
     NonFinitePosition {

@@ -7,13 +7,17 @@
 //!
 //! Functions documented "Real-time safe" neither allocate nor panic: they return a status.
 
+pub mod admittance;
 pub mod error;
 pub mod field;
 pub mod geometry;
+pub mod ramp;
 
+pub use admittance::{AxisParams, AxisState, LevelMapping};
 pub use error::CoreError;
 pub use field::{repulsive, FieldParams, FieldSample};
 pub use geometry::{Boundary, Obstacle, Point2, Polygon};
+pub use ramp::Ramp;
 
 /// Version of this crate, identical to the Python package version (one workspace version).
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

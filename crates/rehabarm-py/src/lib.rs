@@ -99,9 +99,9 @@ fn core_error(py: Python<'_>, err: CoreError, context: &str) -> PyErr {
             &[("x", Detail::Value(x)), ("y", Detail::Value(y))],
         ),
         CoreError::NoCrossing => raise(py, "BoundaryError", message, "NoCrossing", &[]),
-        CoreError::InvalidParameter { .. } | CoreError::NonFinitePosition { .. } => {
-            raise(py, "InputError", message, "", &[])
-        }
+        CoreError::InvalidParameter { .. }
+        | CoreError::NonFinitePosition { .. }
+        | CoreError::NonFiniteValue { .. } => raise(py, "InputError", message, "", &[]),
         _ => raise(py, "RehabarmError", message, "", &[]),
     }
 }
