@@ -69,6 +69,16 @@ pub enum CoreError {
         /// The value given.
         value: f64,
     },
+    /// The safety supervisor refused a command.
+    #[error("{command} refused in state {state}: {reason}")]
+    Refused {
+        /// The command (`"start"`, `"reset"`...).
+        command: &'static str,
+        /// The supervisor's state at the time.
+        state: &'static str,
+        /// Why.
+        reason: &'static str,
+    },
     /// A queried position is NaN or infinite.
     #[error("position ({x}, {y}) is not finite: expected finite coordinates [m]")]
     NonFinitePosition {

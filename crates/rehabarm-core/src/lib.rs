@@ -1,8 +1,8 @@
 //! Real-time core of rehabarm.
 //!
 //! Everything that runs every control tick lives here, in plain Rust with no Python: geometry on
-//! the workspace boundary and the repulsive field (now), the admittance law, the safety
-//! supervisor, device I/O and the loop (later). `crates/rehabarm-py` is the only crate that knows
+//! the workspace boundary and the repulsive field, the admittance law and parameter ramps, the
+//! safety supervisor; device I/O and the loop are next. `crates/rehabarm-py` is the only crate that knows
 //! pyo3; it exposes this crate to Python as `rehabarm._core`.
 //!
 //! Functions documented "Real-time safe" neither allocate nor panic: they return a status.
@@ -12,12 +12,17 @@ pub mod error;
 pub mod field;
 pub mod geometry;
 pub mod ramp;
+pub mod safety;
 
 pub use admittance::{AxisParams, AxisState, LevelMapping};
 pub use error::CoreError;
 pub use field::{repulsive, FieldParams, FieldSample};
 pub use geometry::{Boundary, Obstacle, Point2, Polygon};
 pub use ramp::Ramp;
+pub use safety::{
+    DeviceSample, FaultCause, FaultEvent, HandleSample, SafetyLimits, SafetyState, Supervisor,
+    Verdict,
+};
 
 /// Version of this crate, identical to the Python package version (one workspace version).
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

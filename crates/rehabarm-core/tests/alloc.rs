@@ -5,17 +5,28 @@
 mod common;
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
-use rehabarm_core::{repulsive, FieldParams, Polygon};
+use rehabarm_core::admittance::step;
+use rehabarm_core::{
+    repulsive, AxisParams, AxisState, DeviceSample, FieldParams, HandleSample, Polygon,
+    SafetyLimits, Supervisor,
+};
 
 struct Counting;
 
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    // per thread, so that tests running in parallel do not count each other's allocations
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn allocations() -> usize {
+    ALLOCATIONS.with(Cell::get)
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
@@ -31,7 +42,7 @@ fn field_queries_do_not_allocate() {
     let v = common::star(1000, |i| 0.3 + 0.05 * ((i * 7) as f64).sin());
     let poly = Polygon::new(&v, [0.0, 0.0]).expect("valid");
     let params = FieldParams::new(530.0, 0.1, 1.0).expect("params");
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let before = allocations();
     let mut total = 0.0;
     for k in 0..10_000 {
         let a = k as f64 * 0.001;
@@ -41,7 +52,71 @@ fn field_queries_do_not_allocate() {
         }
         let _ = repulsive(&poly, &params, [f64::NAN, 0.0]);
     }
-    let after = ALLOCATIONS.load(Ordering::SeqCst);
+    let after = allocations();
     assert_eq!(after - before, 0, "a field query allocated");
     assert!(total.is_finite());
+}
+
+#[test]
+fn supervisor_and_admittance_ticks_do_not_allocate() {
+    let wall = |cx: f64| {
+        Polygon::new(
+            &[
+                [cx - 0.3, -0.3],
+                [cx + 0.3, -0.3],
+                [cx + 0.3, 0.3],
+                [cx - 0.3, 0.3],
+            ],
+            [cx, 0.0],
+        )
+        .expect("wall")
+    };
+    let limits = SafetyLimits {
+        max_force_n: 60.0,
+        max_speed_m_s: 0.8,
+        sensor_range_n: 200.0,
+        max_sample_age_s: 0.005,
+        device_timeout_s: 0.01,
+        session_timeout_s: 0.5,
+        small_force_n: 3.0,
+        ramp_s: 0.2,
+        walls: [Some(wall(-0.4)), Some(wall(0.4))],
+        travel_m: [
+            [[-0.75, -0.02], [-0.35, 0.35], [-0.1, 0.1]],
+            [[0.02, 0.75], [-0.35, 0.35], [-0.1, 0.1]],
+        ],
+    };
+    let sample = |t: f64, fx: f64| DeviceSample {
+        time_s: t,
+        handles: [
+            HandleSample {
+                position_m: [-0.4, 0.1, 0.0],
+                force_n: [fx, 0.0, 0.0],
+                ..HandleSample::default()
+            },
+            HandleSample {
+                position_m: [0.4, 0.1, 0.0],
+                ..HandleSample::default()
+            },
+        ],
+        estop: false,
+    };
+    let mut s = Supervisor::new(limits).expect("limits");
+    s.tick(0.0, Some(sample(0.0, 0.0)));
+    s.arm().expect("arm");
+    s.start().expect("start");
+    let axis = AxisParams::velocity_admittance(0.05, 0.5).expect("params");
+    let mut state = AxisState::default();
+    let before = allocations();
+    let mut t = 0.0;
+    for k in 0..10_000 {
+        t += 0.001;
+        s.heartbeat(t);
+        let fx = if k == 9_000 { 100.0 } else { 2.0 }; // a fault near the end, too
+        let v = s.tick(t, Some(sample(t, fx)));
+        state = step(&axis, state, fx * v.output_scale, 0.001).expect("step");
+    }
+    let after = allocations();
+    assert_eq!(after - before, 0, "a tick allocated");
+    assert!(state.position_m.is_finite());
 }

@@ -1,0 +1,350 @@
+//! The safety supervisor: one test per check (inject the fault, reach Fault with the safe
+//! output within two ticks, refuse to run until a reset once the cause is gone), the state
+//! machine, the small-force check and the ramp.
+#![allow(clippy::expect_used, clippy::unwrap_used, clippy::panic)] // tests may panic
+
+use rehabarm_core::{
+    CoreError, DeviceSample, FaultCause, HandleSample, Polygon, SafetyLimits, SafetyState,
+    Supervisor,
+};
+
+const DT: f64 = 0.001;
+
+fn limits() -> SafetyLimits {
+    let square = |cx: f64| {
+        Polygon::new(
+            &[
+                [cx - 0.3, -0.3],
+                [cx + 0.3, -0.3],
+                [cx + 0.3, 0.3],
+                [cx - 0.3, 0.3],
+            ],
+            [cx, 0.0],
+        )
+        .expect("wall")
+    };
+    SafetyLimits {
+        max_force_n: 60.0,
+        max_speed_m_s: 0.8,
+        sensor_range_n: 200.0,
+        max_sample_age_s: 0.005,
+        device_timeout_s: 0.01,
+        session_timeout_s: 0.5,
+        small_force_n: 3.0,
+        ramp_s: 0.2,
+        walls: [Some(square(-0.4)), Some(square(0.4))],
+        travel_m: [
+            [[-0.75, -0.02], [-0.35, 0.35], [-0.1, 0.1]],
+            [[0.02, 0.75], [-0.35, 0.35], [-0.1, 0.1]],
+        ],
+    }
+}
+
+fn good(t: f64) -> DeviceSample {
+    DeviceSample {
+        time_s: t,
+        handles: [
+            HandleSample {
+                position_m: [-0.4, 0.1, 0.0],
+                ..HandleSample::default()
+            },
+            HandleSample {
+                position_m: [0.4, 0.1, 0.0],
+                ..HandleSample::default()
+            },
+        ],
+        estop: false,
+    }
+}
+
+/// A supervisor running for 100 ticks on good samples, with the session's heartbeat.
+fn running() -> (Supervisor, f64) {
+    let mut s = Supervisor::new(limits()).expect("limits");
+    let mut t = 0.0;
+    s.tick(t, Some(good(t)));
+    s.arm().expect("arm");
+    s.start().expect("start");
+    for _ in 0..100 {
+        t += DT;
+        s.heartbeat(t);
+        let v = s.tick(t, Some(good(t)));
+        assert_eq!(v.state, SafetyState::Running);
+    }
+    (s, t)
+}
+
+/// Inject `bad` samples (or silence, with None) and return the fault's cause; assert it came
+/// within two ticks with the safe output, and that nothing runs until a reset.
+fn inject(
+    bad: impl Fn(f64) -> Option<DeviceSample>,
+    heartbeat: bool,
+    ticks_allowed: usize,
+) -> FaultCause {
+    let (mut s, mut t) = running();
+    let mut cause = None;
+    for tick in 0..ticks_allowed {
+        t += DT;
+        if heartbeat {
+            s.heartbeat(t);
+        }
+        let v = s.tick(t, bad(t));
+        if let Some(f) = v.fault {
+            assert!(tick < ticks_allowed);
+            assert_eq!(v.state, SafetyState::Fault);
+            assert_eq!(v.output_scale, 0.0, "the safe output: hold");
+            cause = Some(f.cause);
+            break;
+        }
+    }
+    let cause = cause.expect("no fault raised in time");
+    // latched: good samples do not clear it, and nothing can start
+    for _ in 0..5 {
+        t += DT;
+        let v = s.tick(t, Some(good(t)));
+        assert_eq!((v.state, v.output_scale), (SafetyState::Fault, 0.0));
+    }
+    assert!(matches!(s.start(), Err(CoreError::Refused { .. })));
+    assert!(matches!(s.arm(), Err(CoreError::Refused { .. })));
+    // the cause is gone: reset, then arm and start again
+    s.reset().expect("reset once the cause is gone");
+    assert_eq!(s.state(), SafetyState::Idle);
+    s.arm().expect("arm");
+    s.start().expect("start");
+    cause
+}
+
+#[test]
+fn nan_force() {
+    let c = inject(
+        |t| {
+            let mut s = good(t);
+            s.handles[1].force_n[2] = f64::NAN;
+            Some(s)
+        },
+        true,
+        2,
+    );
+    assert_eq!(c, FaultCause::NonFiniteSensor { handle: 1 });
+}
+
+#[test]
+fn force_sensor_out_of_range() {
+    let c = inject(
+        |t| {
+            let mut s = good(t);
+            s.handles[0].force_n = [250.0, 0.0, 0.0];
+            Some(s)
+        },
+        true,
+        2,
+    );
+    assert!(matches!(c, FaultCause::SensorOutOfRange { handle: 0, .. }));
+}
+
+#[test]
+fn stale_sample() {
+    // packets keep arriving, but their device time lags by 20 ms
+    let c = inject(|t| Some(good(t - 0.02)), true, 2);
+    assert!(matches!(c, FaultCause::StaleSample { age_s } if age_s > 0.005));
+}
+
+#[test]
+fn force_over_the_limit() {
+    let c = inject(
+        |t| {
+            let mut s = good(t);
+            s.handles[0].force_n = [50.0, 40.0, 0.0];
+            Some(s)
+        },
+        true,
+        2,
+    );
+    assert!(
+        matches!(c, FaultCause::ForceLimit { handle: 0, force_n } if (force_n - 64.03).abs() < 0.01)
+    );
+}
+
+#[test]
+fn speed_over_the_limit() {
+    let c = inject(
+        |t| {
+            let mut s = good(t);
+            s.handles[1].velocity_m_s = [0.9, 0.0, 0.0];
+            Some(s)
+        },
+        true,
+        2,
+    );
+    assert!(matches!(c, FaultCause::SpeedLimit { handle: 1, .. }));
+}
+
+#[test]
+fn handle_past_the_wall() {
+    let c = inject(
+        |t| {
+            let mut s = good(t);
+            s.handles[0].position_m[1] = 0.32;
+            Some(s)
+        },
+        true,
+        2,
+    );
+    assert!(matches!(c, FaultCause::WallCrossed { handle: 0, .. }));
+}
+
+#[test]
+fn handle_past_its_travel() {
+    let c = inject(
+        |t| {
+            let mut s = good(t);
+            s.handles[1].position_m[2] = 0.15;
+            Some(s)
+        },
+        true,
+        2,
+    );
+    assert!(matches!(
+        c,
+        FaultCause::TravelLimit {
+            handle: 1,
+            axis: 2,
+            ..
+        }
+    ));
+}
+
+#[test]
+fn estop_input() {
+    let c = inject(
+        |t| {
+            let mut s = good(t);
+            s.estop = true;
+            Some(s)
+        },
+        true,
+        2,
+    );
+    assert_eq!(c, FaultCause::EStop);
+}
+
+#[test]
+fn lost_device_link() {
+    // nothing arrives: the watchdog (10 ms) trips at the first tick past it
+    let c = inject(|_| None, true, 12);
+    assert!(
+        matches!(c, FaultCause::DeviceLinkLost { silent_s } if silent_s > 0.01 && silent_s < 0.012)
+    );
+}
+
+#[test]
+fn silent_session_layer() {
+    let c = inject(|t| Some(good(t)), false, 502);
+    assert!(matches!(c, FaultCause::SessionSilent { .. }));
+}
+
+#[test]
+fn reset_is_refused_while_the_cause_is_there() {
+    let (mut s, mut t) = running();
+    let mut pushed = good(t);
+    pushed.handles[0].force_n = [70.0, 0.0, 0.0];
+    t += DT;
+    assert!(s.tick(t, Some(pushed)).fault.is_some());
+    for _ in 0..3 {
+        t += DT;
+        pushed.time_s = t;
+        s.tick(t, Some(pushed));
+        assert!(matches!(
+            s.reset(),
+            Err(CoreError::Refused {
+                reason: "the cause is still there",
+                ..
+            })
+        ));
+    }
+    t += DT;
+    s.tick(t, Some(good(t)));
+    assert_eq!(s.reset(), Ok(SafetyState::Idle));
+}
+
+#[test]
+fn software_estop_from_any_state() {
+    let (mut s, _) = running();
+    let v = s.estop();
+    assert_eq!((v.state, v.output_scale), (SafetyState::Fault, 0.0));
+    assert_eq!(v.fault.map(|f| f.cause), Some(FaultCause::EStop));
+    let mut idle = Supervisor::new(limits()).unwrap();
+    assert_eq!(idle.estop().state, SafetyState::Fault);
+}
+
+#[test]
+fn output_starts_after_the_small_force_check_and_ramps_in() {
+    let mut s = Supervisor::new(limits()).unwrap();
+    let mut t = 0.0;
+    let mut pushed = good(t);
+    pushed.handles[1].force_n = [5.0, 0.0, 0.0];
+    s.tick(t, Some(pushed));
+    s.arm().unwrap();
+    assert!(matches!(
+        s.start(),
+        Err(CoreError::Refused {
+            command: "start",
+            ..
+        })
+    ));
+    t += DT;
+    s.tick(t, Some(good(t)));
+    s.start().unwrap();
+    let mut last = -1.0;
+    for i in 1..=300 {
+        t += DT;
+        s.heartbeat(t);
+        let v = s.tick(t, Some(good(t)));
+        assert!(v.output_scale >= last && v.output_scale <= 1.0);
+        if i <= 199 {
+            assert!(v.output_scale < 1.0, "still ramping at tick {i}");
+        }
+        last = v.output_scale;
+    }
+    assert_eq!(last, 1.0);
+    // pause holds, resume ramps in again
+    s.pause().unwrap();
+    t += DT;
+    assert_eq!(s.tick(t, Some(good(t))).output_scale, 0.0);
+    s.resume().unwrap();
+    t += DT;
+    s.heartbeat(t);
+    assert!(s.tick(t, Some(good(t))).output_scale < 0.05);
+}
+
+#[test]
+fn the_state_machine_refuses_what_it_should() {
+    let mut s = Supervisor::new(limits()).unwrap();
+    assert!(s.arm().is_err(), "no sample yet");
+    assert!(s.start().is_err() && s.pause().is_err() && s.resume().is_err() && s.reset().is_err());
+    s.tick(0.0, Some(good(0.0)));
+    assert_eq!(s.arm(), Ok(SafetyState::Ready));
+    assert!(s.arm().is_err());
+    assert_eq!(s.stop(), Ok(SafetyState::Idle));
+    assert!(s.stop().is_err());
+    // idle: output held, no watchdogs
+    assert_eq!(s.tick(5.0, None).state, SafetyState::Idle);
+}
+
+#[test]
+fn limits_are_validated() {
+    let mut bad = limits();
+    bad.max_force_n = 0.0;
+    assert!(matches!(
+        Supervisor::new(bad),
+        Err(CoreError::InvalidParameter {
+            name: "max_force_n",
+            ..
+        })
+    ));
+    let mut bad = limits();
+    bad.travel_m[0][1] = [0.3, -0.3];
+    assert!(Supervisor::new(bad).is_err());
+    let mut bad = limits();
+    bad.ramp_s = f64::NAN;
+    assert!(Supervisor::new(bad).is_err());
+}
