@@ -8,6 +8,8 @@
 //! Functions documented "Real-time safe" neither allocate nor panic: they return a status.
 
 pub mod admittance;
+pub mod controller;
+pub mod device;
 pub mod error;
 pub mod field;
 pub mod geometry;
@@ -15,6 +17,8 @@ pub mod ramp;
 pub mod safety;
 
 pub use admittance::{AxisParams, AxisState, LevelMapping};
+pub use controller::{Controller, ControllerConfig, TickSample};
+pub use device::{Device, DeviceCommand, HandleCommand};
 pub use error::CoreError;
 pub use field::{repulsive, FieldParams, FieldSample};
 pub use geometry::{Boundary, Obstacle, Point2, Polygon};

@@ -7,10 +7,11 @@ mod common;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
+use common::TestRobot;
 use rehabarm_core::admittance::step;
 use rehabarm_core::{
-    repulsive, AxisParams, AxisState, DeviceSample, FieldParams, HandleSample, Polygon,
-    SafetyLimits, Supervisor,
+    repulsive, AxisParams, AxisState, Controller, ControllerConfig, DeviceSample, FieldParams,
+    HandleSample, LevelMapping, Polygon, SafetyLimits, Supervisor,
 };
 
 struct Counting;
@@ -119,4 +120,62 @@ fn supervisor_and_admittance_ticks_do_not_allocate() {
     let after = allocations();
     assert_eq!(after - before, 0, "a tick allocated");
     assert!(state.position_m.is_finite());
+}
+
+#[test]
+fn controller_ticks_do_not_allocate() {
+    let wall = |cx: f64, half: f64| {
+        Polygon::new(
+            &[
+                [cx - half, -half],
+                [cx + half, -half],
+                [cx + half, half],
+                [cx - half, half],
+            ],
+            [cx, 0.0],
+        )
+        .expect("wall")
+    };
+    let limits = SafetyLimits {
+        max_force_n: 60.0,
+        max_speed_m_s: 0.8,
+        sensor_range_n: 200.0,
+        max_sample_age_s: 0.005,
+        device_timeout_s: 0.01,
+        session_timeout_s: 0.5,
+        small_force_n: 3.0,
+        ramp_s: 0.2,
+        walls: [Some(wall(-0.4, 0.35)), Some(wall(0.4, 0.35))],
+        travel_m: [
+            [[-0.8, -0.02], [-0.4, 0.4], [-0.1, 0.1]],
+            [[0.02, 0.8], [-0.4, 0.4], [-0.1, 0.1]],
+        ],
+    };
+    let config = ControllerConfig {
+        boundaries: [wall(-0.4, 0.3), wall(0.4, 0.3)],
+        base: AxisParams::new(0.5, 1.0, 0.0, 0.0).expect("base"),
+        mapping: LevelMapping::Compliance,
+        d0_m: 0.1,
+        gain_nm: 1.0,
+        ramp_s: 0.1,
+        k0: [0.05, 0.05],
+        eta0: [400.0, 400.0],
+    };
+    let mut c = Controller::new(config, Supervisor::new(limits).expect("limits")).expect("config");
+    let mut robot = TestRobot::new();
+    c.tick(&mut robot, 0.0);
+    c.supervisor().arm().expect("arm");
+    c.supervisor().start().expect("start");
+    robot.force[0] = [2.0, 1.0, 0.0];
+    let before = allocations();
+    let mut t = 0.0;
+    for k in 0..10_000 {
+        t += 0.001;
+        c.supervisor().heartbeat(t);
+        if k == 5_000 {
+            c.set_levels(0, 0.02, 530.0).expect("levels");
+        }
+        c.tick(&mut robot, t);
+    }
+    assert_eq!(allocations() - before, 0, "a controller tick allocated");
 }

@@ -1,7 +1,7 @@
 //! Shapes shared by the integration tests and the benchmark.
 #![allow(dead_code)]
 
-use rehabarm_core::Point2;
+use rehabarm_core::{CoreError, Device, DeviceCommand, DeviceSample, HandleSample, Point2};
 
 /// A star-shaped polygon around the origin: `n` vertices at equal angles, radii from `radius`.
 pub fn star(n: usize, radius: impl Fn(usize) -> f64) -> Vec<Point2> {
@@ -27,4 +27,63 @@ pub fn c_shape() -> Vec<Point2> {
         [-0.1, 0.12],
         [0.2, 0.12],
     ]
+}
+
+/// An ideal robot: each handle moves exactly at the commanded velocity; the person pushes with
+/// a scripted force.
+pub struct TestRobot {
+    pub position: [[f64; 3]; 2],
+    pub velocity: [[f64; 3]; 2],
+    pub force: [[f64; 3]; 2],
+    pub time_s: f64,
+    pub writes: usize,
+    pub last_hold: bool,
+}
+
+impl TestRobot {
+    pub fn new() -> Self {
+        TestRobot {
+            position: [[-0.4, 0.1, 0.0], [0.4, 0.1, 0.0]],
+            velocity: [[0.0; 3]; 2],
+            force: [[0.0; 3]; 2],
+            time_s: 0.0,
+            writes: 0,
+            last_hold: true,
+        }
+    }
+}
+
+impl Device for TestRobot {
+    fn read(&mut self, now_s: f64) -> Result<Option<DeviceSample>, CoreError> {
+        let dt = now_s - self.time_s;
+        for h in 0..2 {
+            for a in 0..3 {
+                self.position[h][a] += self.velocity[h][a] * dt;
+            }
+        }
+        self.time_s = now_s;
+        let handle = |h: usize| HandleSample {
+            position_m: self.position[h],
+            velocity_m_s: self.velocity[h],
+            force_n: self.force[h],
+        };
+        Ok(Some(DeviceSample {
+            time_s: now_s,
+            handles: [handle(0), handle(1)],
+            estop: false,
+        }))
+    }
+
+    fn write(&mut self, command: &DeviceCommand) -> Result<(), CoreError> {
+        self.writes += 1;
+        self.last_hold = command.hold;
+        for h in 0..2 {
+            self.velocity[h] = if command.hold {
+                [0.0; 3]
+            } else {
+                command.handles[h].velocity_m_s
+            };
+        }
+        Ok(())
+    }
 }
