@@ -1,0 +1,120 @@
+//! [`SimDevice`]: the simulated robot with a virtual subject at its handles.
+//!
+//! The robot tracks the commanded velocity of each handle through a first-order lag
+//! (`lag_s`, the servo's bandwidth; 0 for an ideal robot) and clamps each handle to its travel;
+//! the handles' force sensors read what the subject applies. Time advances when the controller
+//! reads: `read(now)` integrates from the last read to `now` under the last command.
+
+use rehabarm_core::{CoreError, Device, DeviceCommand, DeviceSample, HandleSample};
+
+use crate::subject::VirtualSubject;
+
+/// The simulated robot and subject.
+#[derive(Debug, Clone)]
+pub struct SimDevice {
+    subjects: [VirtualSubject; 2],
+    position_m: [[f64; 3]; 2],
+    velocity_m_s: [[f64; 3]; 2],
+    command: DeviceCommand,
+    travel_m: [[[f64; 2]; 3]; 2],
+    lag_s: f64,
+    time_s: f64,
+    estop: bool,
+}
+
+impl SimDevice {
+    /// Handles start at `start_m`; travel per handle rows x, y, z (min, max) [m].
+    pub fn new(
+        subjects: [VirtualSubject; 2],
+        start_m: [[f64; 3]; 2],
+        travel_m: [[[f64; 2]; 3]; 2],
+        lag_s: f64,
+    ) -> Result<Self, CoreError> {
+        if !(lag_s.is_finite() && lag_s >= 0.0) {
+            return Err(CoreError::InvalidParameter {
+                name: "lag_s",
+                value: lag_s,
+                expected: "a finite value >= 0 [s]",
+            });
+        }
+        Ok(SimDevice {
+            subjects,
+            position_m: start_m,
+            velocity_m_s: [[0.0; 3]; 2],
+            command: DeviceCommand::hold(0.0),
+            travel_m,
+            lag_s,
+            time_s: 0.0,
+            estop: false,
+        })
+    }
+
+    /// The subject at a handle (0 left, 1 right), to give it tasks between rounds.
+    pub fn subject(&mut self, handle: usize) -> &mut VirtualSubject {
+        &mut self.subjects[handle.min(1)]
+    }
+
+    /// Press or release the simulated e-stop.
+    pub fn set_estop(&mut self, pressed: bool) {
+        self.estop = pressed;
+    }
+
+    /// Current handle positions [m].
+    pub fn positions_m(&self) -> [[f64; 3]; 2] {
+        self.position_m
+    }
+}
+
+impl Device for SimDevice {
+    fn read(&mut self, now_s: f64) -> Result<Option<DeviceSample>, CoreError> {
+        if !now_s.is_finite() {
+            return Err(CoreError::NonFiniteValue {
+                name: "now_s",
+                value: now_s,
+            });
+        }
+        let dt = (now_s - self.time_s).max(0.0);
+        self.time_s = now_s;
+        let blend = if self.lag_s > 0.0 {
+            1.0 - (-dt / self.lag_s).exp()
+        } else {
+            1.0
+        };
+        let mut handles = [HandleSample::default(); 2];
+        for (h, sample) in handles.iter_mut().enumerate() {
+            for axis in 0..3 {
+                let target = if self.command.hold {
+                    0.0
+                } else {
+                    self.command.handles[h].velocity_m_s[axis]
+                };
+                let v = &mut self.velocity_m_s[h][axis];
+                *v += blend * (target - *v);
+                let [lo, hi] = self.travel_m[h][axis];
+                let x = (self.position_m[h][axis] + *v * dt).clamp(lo, hi);
+                if x == lo || x == hi {
+                    *v = 0.0; // the end stop
+                }
+                self.position_m[h][axis] = x;
+            }
+            let p = self.position_m[h];
+            let v = self.velocity_m_s[h];
+            let f = self.subjects[h].force(now_s, [p[0], p[1]], [v[0], v[1]]);
+            *sample = HandleSample {
+                position_m: p,
+                velocity_m_s: v,
+                force_n: [f[0], f[1], 0.0],
+            };
+        }
+        Ok(Some(DeviceSample {
+            time_s: now_s,
+            handles,
+            estop: self.estop,
+        }))
+    }
+
+    fn write(&mut self, command: &DeviceCommand) -> Result<(), CoreError> {
+        self.command = *command;
+        Ok(())
+    }
+}

@@ -1,0 +1,331 @@
+//! The virtual subject: how a person's hand pushes a handle (docs/guide/simulation.md).
+//!
+//! Per side, in the plane of the task:
+//!
+//! * **Intent.** A minimum-jerk movement to the target in the task's desired duration (Flash &
+//!   Hogan 1985), or a tour of a closed path (the workspace boundary) at a steady speed.
+//! * **Force.** Feedforward from an internal model of the robot (Shadmehr & Mussa-Ivaldi
+//!   1994): the hand pushes with `v_d / k_hat`, where `k_hat` is the subject's running estimate
+//!   of the handle's admittance (speed per newton, learnt from what it perceives, time constant
+//!   0.5 s); plus feedback on the position error it perceived a reaction delay ago (about 0.1
+//!   s, Franklin & Wolpert 2011), with a stiffness the subject keeps stable for that delay,
+//!   `K = min(K_max, 0.3 / (k_hat delay))` (hand stiffness up to a few hundred N/m, Burdet et
+//!   al. 2001).
+//! * **Limits.** Hill's force-velocity relation (Hill 1938) caps the force the hand exerts at
+//!   its speed: `F_max(v) = F0 (1 - v / v_max) / (1 + v / (a v_max))`, F0 the force the
+//!   subject is willing to exert (a comfortable effort, not the isometric maximum).
+//! * **Noise.** Signal-dependent noise, proportional to the force (Harris & Wolpert 1998),
+//!   band-limited (an Ornstein-Uhlenbeck process of 50 ms), and physiological tremor
+//!   (8-12 Hz, Elble 1986).
+//! * **Impairment.** [`SubjectParams::impaired`] maps a Fugl-Meyer upper-extremity score
+//!   (0-66, Fugl-Meyer et al. 1975) to weaker, slower, later and noisier movement (the mapping
+//!   and its status are in the guide).
+//!
+//! Deterministic for a seed: every random draw comes from the subject's own generator.
+
+use rand::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
+use rand_pcg::Pcg64Mcg;
+
+/// Parameters of one side of a virtual subject: immutable.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SubjectParams {
+    /// Largest feedback stiffness of the arm [N/m].
+    pub stiffness_n_m: f64,
+    /// Prior estimate of the handle's admittance, before any movement [(m/s)/N].
+    pub admittance_prior: f64,
+    /// Feedback delay [s].
+    pub delay_s: f64,
+    /// Largest force the hand exerts at rest, F0 of Hill's relation [N].
+    pub max_force_n: f64,
+    /// Hand speed at which the force vanishes, v_max [m/s].
+    pub max_speed_m_s: f64,
+    /// Hill's curvature a / F0 (dimensionless).
+    pub hill_a: f64,
+    /// Signal-dependent noise: standard deviation per newton of force (dimensionless).
+    pub noise_ratio: f64,
+    /// Tremor amplitude [N].
+    pub tremor_n: f64,
+    /// Tremor frequency [Hz].
+    pub tremor_hz: f64,
+}
+
+impl SubjectParams {
+    /// A healthy adult (the paper's subjects). F0 = 8 N, v_max = 1.5 m/s and a = 0.25 put
+    /// the smallest level at which the subject reaches each of the paper's four task speeds
+    /// near its Table 1: in closed loop about 0.016, 0.02, 0.03 and 0.065 (m/s)/N for 94, 121,
+    /// 170 and 283 mm/s, against the paper's 0.016, 0.023, 0.049 and 0.076 (subject 1).
+    pub fn healthy() -> Self {
+        SubjectParams {
+            stiffness_n_m: 300.0,
+            admittance_prior: 0.05,
+            delay_s: 0.1,
+            max_force_n: 8.0,
+            max_speed_m_s: 1.5,
+            hill_a: 0.25,
+            noise_ratio: 0.1,
+            tremor_n: 0.1,
+            tremor_hz: 9.0,
+        }
+    }
+
+    /// A subject with a Fugl-Meyer upper-extremity score `fm_ue` (0-66; 66 healthy): force,
+    /// speed and the largest stiffness scale by `0.3 + 0.7 s`, the delay by `1 + (1 - s)` and the noise by
+    /// `1 + 2 (1 - s)`, with `s = fm_ue / 66` (a modelling assumption, see the guide).
+    pub fn impaired(fm_ue: f64) -> Self {
+        let s = (fm_ue / 66.0).clamp(0.0, 1.0);
+        let h = SubjectParams::healthy();
+        let strength = 0.3 + 0.7 * s;
+        SubjectParams {
+            stiffness_n_m: h.stiffness_n_m * strength,
+            delay_s: h.delay_s * (2.0 - s),
+            max_force_n: h.max_force_n * strength,
+            max_speed_m_s: h.max_speed_m_s * strength,
+            noise_ratio: h.noise_ratio * (3.0 - 2.0 * s),
+            tremor_n: h.tremor_n * (3.0 - 2.0 * s),
+            ..h
+        }
+    }
+
+    /// Hill's force limit at hand speed `speed` [N].
+    pub fn force_limit_n(&self, speed_m_s: f64) -> f64 {
+        let v = (speed_m_s / self.max_speed_m_s).clamp(0.0, 1.0);
+        self.max_force_n * (1.0 - v) / (1.0 + v / self.hill_a)
+    }
+}
+
+/// What the subject is trying to do.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Task {
+    /// Stay where the hand is (no intent to move).
+    Rest,
+    /// A minimum-jerk reach from `from` to `to` in `duration_s`, starting at `start_s`.
+    Reach {
+        /// Start position [m].
+        from: [f64; 2],
+        /// Target [m].
+        to: [f64; 2],
+        /// Desired duration [s].
+        duration_s: f64,
+        /// When the movement starts [s].
+        start_s: f64,
+    },
+    /// Once around a closed path at `speed_m_s`, starting at its first vertex at `start_s`.
+    Trace {
+        /// The path's vertices [m] (closed: the last joins the first).
+        path: Vec<[f64; 2]>,
+        /// Steady speed along the path [m/s].
+        speed_m_s: f64,
+        /// When the tour starts [s].
+        start_s: f64,
+    },
+}
+
+const HISTORY: usize = 4096;
+
+/// One remembered moment: time [s], position [m], velocity [m/s], force applied [N].
+type Moment = (f64, [f64; 2], [f64; 2], [f64; 2]);
+
+/// One side of a virtual subject: its parameters, its task and its changing state.
+#[derive(Debug, Clone)]
+pub struct VirtualSubject {
+    params: SubjectParams,
+    task: Task,
+    cumulative: Vec<f64>,
+    rng: Pcg64Mcg,
+    noise: [f64; 2],
+    tremor_phase: [f64; 2],
+    history: Box<[Moment; HISTORY]>,
+    newest: usize,
+    count: usize,
+    last_time_s: f64,
+    k_hat: f64,
+    applied: [f64; 2],
+}
+
+fn mj(tau: f64) -> (f64, f64) {
+    let t = tau.clamp(0.0, 1.0);
+    let s = 10.0 * t.powi(3) - 15.0 * t.powi(4) + 6.0 * t.powi(5);
+    let ds = 30.0 * t * t - 60.0 * t.powi(3) + 30.0 * t.powi(4);
+    (s, ds)
+}
+
+impl VirtualSubject {
+    /// A subject side with `params`, resting, drawing its noise from `seed`.
+    pub fn new(params: SubjectParams, seed: u64) -> Self {
+        let mut rng = Pcg64Mcg::seed_from_u64(seed);
+        let phase = |rng: &mut Pcg64Mcg| {
+            let x: f64 = StandardNormal.sample(rng);
+            x * std::f64::consts::PI
+        };
+        let tremor_phase = [phase(&mut rng), phase(&mut rng)];
+        VirtualSubject {
+            params,
+            task: Task::Rest,
+            cumulative: Vec::new(),
+            rng,
+            noise: [0.0; 2],
+            tremor_phase,
+            history: Box::new([(f64::NEG_INFINITY, [0.0; 2], [0.0; 2], [0.0; 2]); HISTORY]),
+            k_hat: params.admittance_prior,
+            applied: [0.0; 2],
+            newest: 0,
+            count: 0,
+            last_time_s: f64::NAN,
+        }
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &SubjectParams {
+        &self.params
+    }
+
+    /// Give the subject a new task (between rounds: a trace path is copied here, not in a tick).
+    pub fn set_task(&mut self, task: Task) {
+        self.cumulative.clear();
+        if let Task::Trace { path, .. } = &task {
+            let mut total = 0.0;
+            self.cumulative.push(0.0);
+            for i in 0..path.len() {
+                let (a, b) = (path[i], path[(i + 1) % path.len()]);
+                total += ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+                self.cumulative.push(total);
+            }
+        }
+        self.task = task;
+    }
+
+    /// The task.
+    pub fn task(&self) -> &Task {
+        &self.task
+    }
+
+    /// Intended position and velocity at `t` [m, m/s] (None at rest).
+    ///
+    /// Real-time safe.
+    pub fn intent(&self, t: f64) -> Option<([f64; 2], [f64; 2])> {
+        match &self.task {
+            Task::Rest => None,
+            Task::Reach {
+                from,
+                to,
+                duration_s,
+                start_s,
+            } => {
+                let (s, ds) = mj((t - start_s) / duration_s);
+                let d = [to[0] - from[0], to[1] - from[1]];
+                Some((
+                    [from[0] + s * d[0], from[1] + s * d[1]],
+                    [ds * d[0] / duration_s, ds * d[1] / duration_s],
+                ))
+            }
+            Task::Trace {
+                path,
+                speed_m_s,
+                start_s,
+            } => {
+                let total = *self.cumulative.last()?;
+                if path.len() < 2 || total <= 0.0 || t < *start_s {
+                    return None;
+                }
+                let travelled = ((t - start_s) * speed_m_s).clamp(0.0, total);
+                let i = match self
+                    .cumulative
+                    .binary_search_by(|c| c.total_cmp(&travelled))
+                {
+                    Ok(i) => i.min(path.len() - 1),
+                    Err(i) => (i.max(1) - 1).min(path.len() - 1),
+                };
+                let (a, b) = (path[i], path[(i + 1) % path.len()]);
+                let seg = self.cumulative[i + 1] - self.cumulative[i];
+                let f = if seg > 0.0 {
+                    (travelled - self.cumulative[i]) / seg
+                } else {
+                    0.0
+                };
+                let u = if seg > 0.0 {
+                    [(b[0] - a[0]) / seg, (b[1] - a[1]) / seg]
+                } else {
+                    [0.0; 2]
+                };
+                let moving = t >= *start_s && travelled < total;
+                let v = if moving {
+                    [u[0] * speed_m_s, u[1] * speed_m_s]
+                } else {
+                    [0.0; 2]
+                };
+                Some(([a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])], v))
+            }
+        }
+    }
+
+    fn perceived(&self, t: f64) -> Option<Moment> {
+        let target = t - self.params.delay_s;
+        for back in 0..self.count {
+            let moment = self.history[(self.newest + HISTORY - back) % HISTORY];
+            if moment.0 <= target {
+                return Some(moment);
+            }
+        }
+        (self.count > 0).then(|| self.history[(self.newest + HISTORY + 1 - self.count) % HISTORY])
+    }
+
+    /// The subject's current estimate of the handle's admittance [(m/s)/N].
+    pub fn admittance_estimate(&self) -> f64 {
+        self.k_hat
+    }
+
+    /// The force the hand applies at `t` with the handle at `x` moving at `v` [N].
+    ///
+    /// Real-time safe: no allocation (the history is preallocated), no panic.
+    pub fn force(&mut self, t: f64, x: [f64; 2], v: [f64; 2]) -> [f64; 2] {
+        let dt = if self.last_time_s.is_finite() {
+            (t - self.last_time_s).max(0.0)
+        } else {
+            0.0
+        };
+        self.last_time_s = t;
+        self.newest = (self.newest + 1) % HISTORY;
+        self.history[self.newest] = (t, x, v, self.applied);
+        self.count = (self.count + 1).min(HISTORY);
+        let p = self.params;
+        let perceived = self.perceived(t);
+        if let Some((_, _, vp, fp)) = perceived {
+            // the internal model: speed per newton, from what was felt a delay ago
+            let (speed, push) = (
+                (vp[0] * vp[0] + vp[1] * vp[1]).sqrt(),
+                (fp[0] * fp[0] + fp[1] * fp[1]).sqrt(),
+            );
+            if push > 0.5 && speed > 0.005 {
+                let rate = (dt / 0.5).min(1.0);
+                self.k_hat += rate * (speed / push - self.k_hat);
+                self.k_hat = self.k_hat.clamp(1e-3, 1.0);
+            }
+        }
+        let mut f = [0.0; 2];
+        if let (Some((xd, vd)), Some((_, xp, _, _))) = (self.intent(t), perceived) {
+            let stiffness = p.stiffness_n_m.min(0.3 / (self.k_hat * p.delay_s));
+            for k in 0..2 {
+                f[k] = vd[k] / self.k_hat + stiffness * (xd[k] - xp[k]);
+            }
+        }
+        let magnitude = (f[0] * f[0] + f[1] * f[1]).sqrt();
+        let limit = p.force_limit_n((v[0] * v[0] + v[1] * v[1]).sqrt());
+        if magnitude > limit && magnitude > 0.0 {
+            f = [f[0] * limit / magnitude, f[1] * limit / magnitude];
+        }
+        // band-limited signal-dependent noise (Ornstein-Uhlenbeck, 50 ms) and tremor
+        let tau = 0.05;
+        let a = (-dt / tau).exp();
+        let b = (1.0 - a * a).sqrt();
+        for (k, fk) in f.iter_mut().enumerate() {
+            let w: f64 = StandardNormal.sample(&mut self.rng);
+            self.noise[k] = a * self.noise[k] + b * w;
+            let tremor =
+                p.tremor_n * (std::f64::consts::TAU * p.tremor_hz * t + self.tremor_phase[k]).sin();
+            *fk += p.noise_ratio * fk.abs() * self.noise[k] + tremor;
+        }
+        self.applied = f;
+        f
+    }
+}

@@ -1,0 +1,242 @@
+//! The virtual subject on the simulated robot under the core's controller.
+#![allow(clippy::expect_used, clippy::unwrap_used, clippy::panic)] // tests may panic
+#![allow(unsafe_code)] // the counting allocator of the zero-allocation test only
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+use rehabarm_core::{
+    AxisParams, Controller, ControllerConfig, LevelMapping, Polygon, SafetyLimits, SafetyState,
+    Supervisor, TickSample,
+};
+use rehabarm_sim::{SimDevice, SubjectParams, Task, VirtualSubject};
+
+struct Counting;
+thread_local! {
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+const LEFT_START: [f64; 2] = [-0.400, 0.200];
+const LEFT_END: [f64; 2] = [-0.230, 0.050];
+
+fn square(cx: f64, cy: f64, half: f64) -> Polygon {
+    Polygon::new(
+        &[
+            [cx - half, cy - half],
+            [cx + half, cy - half],
+            [cx + half, cy + half],
+            [cx - half, cy + half],
+        ],
+        [cx, cy],
+    )
+    .unwrap()
+}
+
+fn setup(k: f64, seed: u64, params: SubjectParams) -> (Controller, SimDevice) {
+    let travel = [
+        [[-0.7, -0.02], [-0.3, 0.28], [-0.1, 0.1]],
+        [[0.02, 0.7], [-0.3, 0.28], [-0.1, 0.1]],
+    ];
+    let limits = SafetyLimits {
+        max_force_n: 80.0,
+        max_speed_m_s: 1.0,
+        sensor_range_n: 200.0,
+        max_sample_age_s: 0.005,
+        device_timeout_s: 0.01,
+        session_timeout_s: 1.0,
+        small_force_n: 3.0,
+        ramp_s: 0.05,
+        walls: [
+            Some(square(-0.33, 0.1, 0.32)),
+            Some(square(0.33, 0.1, 0.32)),
+        ],
+        travel_m: travel,
+    };
+    let config = ControllerConfig {
+        boundaries: [square(-0.33, 0.1, 0.3), square(0.33, 0.1, 0.3)],
+        base: AxisParams::new(0.5, 1.0, 0.0, 0.0).unwrap(),
+        mapping: LevelMapping::Compliance,
+        d0_m: 0.1,
+        gain_nm: 1.0,
+        ramp_s: 0.1,
+        k0: [k, k],
+        eta0: [530.0, 530.0],
+    };
+    let subjects = [
+        VirtualSubject::new(params, seed),
+        VirtualSubject::new(params, seed + 1),
+    ];
+    let start = [
+        [LEFT_START[0], LEFT_START[1], 0.0],
+        [-LEFT_START[0], LEFT_START[1], 0.0],
+    ];
+    let device = SimDevice::new(subjects, start, travel, 0.002).unwrap();
+    let controller = Controller::new(config, Supervisor::new(limits).unwrap()).unwrap();
+    (controller, device)
+}
+
+/// Run a reach of `duration` (both sides, mirrored) at level k; return the telemetry.
+fn reach(k: f64, duration: f64, seed: u64, params: SubjectParams, seconds: f64) -> Vec<TickSample> {
+    let (mut c, mut dev) = setup(k, seed, params);
+    dev.subject(0).set_task(Task::Reach {
+        from: LEFT_START,
+        to: LEFT_END,
+        duration_s: duration,
+        start_s: 0.1,
+    });
+    dev.subject(1).set_task(Task::Reach {
+        from: [-LEFT_START[0], LEFT_START[1]],
+        to: [-LEFT_END[0], LEFT_END[1]],
+        duration_s: duration,
+        start_s: 0.1,
+    });
+    c.tick(&mut dev, 0.0);
+    c.supervisor().arm().unwrap();
+    c.supervisor().start().unwrap();
+    let n = (seconds / 0.001) as usize;
+    let mut out = Vec::with_capacity(n);
+    for i in 1..=n {
+        let t = i as f64 * 0.001;
+        c.supervisor().heartbeat(t);
+        let (s, fault) = c.tick(&mut dev, t);
+        assert!(fault.is_none(), "fault at {t}: {fault:?}");
+        out.push(s);
+    }
+    out
+}
+
+fn peak_speed(samples: &[TickSample], handle: usize) -> f64 {
+    samples
+        .iter()
+        .map(|s| {
+            let v = s.sample.handles[handle].velocity_m_s;
+            (v[0] * v[0] + v[1] * v[1]).sqrt()
+        })
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn same_seed_same_samples_bit_for_bit() {
+    let a = reach(0.08, 1.5, 7, SubjectParams::healthy(), 2.0);
+    let b = reach(0.08, 1.5, 7, SubjectParams::healthy(), 2.0);
+    assert_eq!(a, b);
+    let c = reach(0.08, 1.5, 8, SubjectParams::healthy(), 2.0);
+    assert_ne!(a, c);
+}
+
+#[test]
+fn the_subject_reaches_the_target() {
+    let samples = reach(0.08, 1.5, 1, SubjectParams::healthy(), 3.0);
+    let last = samples.last().unwrap().sample.handles;
+    let miss = ((last[0].position_m[0] - LEFT_END[0]).powi(2)
+        + (last[0].position_m[1] - LEFT_END[1]).powi(2))
+    .sqrt();
+    assert!(miss < 0.015, "left handle {miss} m from the target");
+    let miss_r = ((last[1].position_m[0] + LEFT_END[0]).powi(2)
+        + (last[1].position_m[1] - LEFT_END[1]).powi(2))
+    .sqrt();
+    assert!(miss_r < 0.015, "right handle {miss_r} m from the target");
+}
+
+#[test]
+fn a_larger_level_lets_the_subject_move_faster() {
+    let slow = peak_speed(&reach(0.01, 1.5, 2, SubjectParams::healthy(), 3.0), 0);
+    let fast = peak_speed(&reach(0.08, 1.5, 2, SubjectParams::healthy(), 3.0), 0);
+    assert!(
+        fast > 1.5 * slow,
+        "peak speed {slow} at k = 0.01, {fast} at k = 0.08"
+    );
+}
+
+#[test]
+fn an_impaired_subject_is_weaker_and_slower() {
+    let healthy = SubjectParams::healthy();
+    let impaired = SubjectParams::impaired(20.0);
+    assert!(impaired.max_force_n < healthy.max_force_n);
+    assert!(impaired.delay_s > healthy.delay_s && impaired.noise_ratio > healthy.noise_ratio);
+    assert_eq!(SubjectParams::impaired(66.0), healthy);
+    let h = peak_speed(&reach(0.08, 1.5, 3, healthy, 3.0), 0);
+    let i = peak_speed(&reach(0.08, 1.5, 3, impaired, 3.0), 0);
+    assert!(i < h);
+}
+
+#[test]
+fn hill_force_velocity() {
+    let p = SubjectParams::healthy();
+    assert_eq!(p.force_limit_n(0.0), p.max_force_n);
+    assert_eq!(p.force_limit_n(p.max_speed_m_s), 0.0);
+    let mut last = f64::INFINITY;
+    for i in 0..=20 {
+        let f = p.force_limit_n(i as f64 * 0.075);
+        assert!(f <= last);
+        last = f;
+    }
+}
+
+#[test]
+fn tracing_goes_around_the_path() {
+    let (mut c, mut dev) = setup(0.08, 4, SubjectParams::healthy());
+    // the tour starts where the handle is
+    let path = vec![
+        [-0.4, 0.2],
+        [-0.55, 0.2],
+        [-0.55, -0.1],
+        [-0.1, -0.1],
+        [-0.1, 0.25],
+    ];
+    dev.subject(0).set_task(Task::Trace {
+        path,
+        speed_m_s: 0.1,
+        start_s: 0.2,
+    });
+    c.tick(&mut dev, 0.0);
+    c.supervisor().arm().unwrap();
+    c.supervisor().start().unwrap();
+    let mut corners = [false; 4];
+    let targets = [[-0.55, 0.2], [-0.55, -0.1], [-0.1, -0.1], [-0.1, 0.25]];
+    for i in 1..=16_000 {
+        let t = i as f64 * 0.001;
+        c.supervisor().heartbeat(t);
+        let (s, _) = c.tick(&mut dev, t);
+        let p = s.sample.handles[0].position_m;
+        for (j, q) in targets.iter().enumerate() {
+            if ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt() < 0.04 {
+                corners[j] = true;
+            }
+        }
+    }
+    assert_eq!(corners, [true; 4], "the tour passed near every corner");
+    assert_eq!(c.supervisor().state(), SafetyState::Running);
+}
+
+#[test]
+fn a_simulated_tick_does_not_allocate() {
+    let (mut c, mut dev) = setup(0.05, 5, SubjectParams::healthy());
+    dev.subject(0).set_task(Task::Reach {
+        from: LEFT_START,
+        to: LEFT_END,
+        duration_s: 1.5,
+        start_s: 0.1,
+    });
+    c.tick(&mut dev, 0.0);
+    c.supervisor().arm().unwrap();
+    c.supervisor().start().unwrap();
+    let before = ALLOCATIONS.with(Cell::get);
+    for i in 1..=5_000 {
+        let t = i as f64 * 0.001;
+        c.supervisor().heartbeat(t);
+        c.tick(&mut dev, t);
+    }
+    assert_eq!(ALLOCATIONS.with(Cell::get) - before, 0);
+}
