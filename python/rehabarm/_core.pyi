@@ -1,11 +1,11 @@
 """Type stubs of the compiled core, rehabarm._core (checked by mypy.stubtest in make test)."""
 
-from typing import final
+from typing import Any, final
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["RepulsiveField", "__version__", "core_version"]
+__all__ = ["RepulsiveField", "__version__", "core_version", "simulate"]
 
 __version__: str
 
@@ -49,3 +49,24 @@ class RepulsiveField:
         NDArray[np.float64],
         NDArray[np.bool_],
     ]: ...
+
+def simulate(
+    boundaries: tuple[NDArray[np.float64], NDArray[np.float64]],
+    references: list[list[float]],
+    walls: tuple[NDArray[np.float64], NDArray[np.float64]],
+    travel_m: list[list[list[float]]],
+    start_m: list[list[float]],
+    left: list[tuple[str, list[list[float]], float, float]],
+    right: list[tuple[str, list[list[float]], float, float]],
+    durations_s: list[float],
+    k: list[float],
+    eta: list[float],
+    fm_ue: list[float],
+    seed: int,
+    dt_s: float = 0.001,
+    mass_kg: float = 0.5,
+    d0_m: float = 0.1,
+    gain_nm: float = 1.0,
+    ramp_s: float = 0.1,
+    limits: list[float] | None = None,
+) -> dict[str, Any]: ...

@@ -295,6 +295,67 @@ def desired(
 
 
 @app.command()
+def simulate(
+    out: Annotated[Path, typer.Option("--out", help="Samples CSV to write.")],
+    height_mm: HeightOpt = None,
+    subject: SubjectOpt = None,
+    setup: SetupOpt = None,
+    task: Annotated[
+        str, typer.Option("--task", help="reach (the paper's targets) or trace.")
+    ] = "reach",
+    rounds: Annotated[int, typer.Option("--rounds", help="Rounds to run.")] = 10,
+    k: Annotated[float, typer.Option("--k", help="Difficulty level k [(m/s)/N].")] = 0.08,
+    eta: Annotated[float, typer.Option("--eta", help="eta of the field [1/m^2].")] = 530.0,
+    duration_s: Annotated[
+        float, typer.Option("--duration-s", help="Desired duration of a reach [s].")
+    ] = 2.5,
+    impairment: Annotated[
+        float, typer.Option("--impairment", help="Fugl-Meyer UE score, 0-66 (66 healthy).")
+    ] = 66.0,
+    seed: SeedOpt = 0,
+    samples: SamplesOpt = 200_000,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the timing as JSON.")] = False,
+) -> None:
+    """Run the virtual subject on the simulated robot at fixed k and eta; write the samples."""
+    import time
+
+    from rehabarm.sim import simulate as run
+
+    started = time.perf_counter()
+    if not 0.0 <= impairment <= 66.0:
+        raise InputError(f"--impairment {impairment:g}: expected a Fugl-Meyer score in [0, 66]")
+    result = run(
+        load_subject(subject, height_mm),
+        load_setup(setup),
+        task=task,
+        rounds=rounds,
+        k=k,  # type: ignore[arg-type]
+        eta=eta,
+        seed=seed,
+        duration_s=duration_s,
+        fm_ue=impairment,
+        samples=samples,
+    )
+    result.write_csv(out)
+    wall = time.perf_counter() - started
+    doc = {
+        "rounds": result.rounds,
+        "simulated_s": result.simulated_s,
+        "sim_wall_s": result.sim_wall_s,
+        "wall_s": wall,
+        "realtime_factor": result.simulated_s / result.sim_wall_s,
+    }
+    if as_json:
+        typer.echo(json.dumps(doc))
+        return
+    typer.echo(
+        f"{doc['rounds']} {task} rounds, {doc['simulated_s']:.1f} s simulated in "
+        f"{doc['sim_wall_s'] * 1e3:.1f} ms ({doc['realtime_factor']:.0f} x real time); "
+        f"samples: {out}"
+    )
+
+
+@app.command()
 def demo(
     out: Annotated[Path, typer.Option("--out", help="Output directory.")] = Path("out/demo"),
     seed: SeedOpt = 0,

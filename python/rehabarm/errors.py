@@ -15,6 +15,7 @@ __all__ = [
     "ConfigError",
     "InputError",
     "RehabarmError",
+    "SafetyFaultError",
     "WorkspaceError",
 ]
 
@@ -77,3 +78,7 @@ class BoundaryError(RehabarmError, ValueError):
         super().__init__(message)
         self.kind = kind
         self.details = dict(details or {})
+
+
+class SafetyFaultError(RehabarmError, RuntimeError):
+    """The safety supervisor faulted and the run stopped (the message gives time and cause)."""

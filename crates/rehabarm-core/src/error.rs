@@ -2,6 +2,8 @@
 
 use thiserror::Error;
 
+use crate::safety::FaultCause;
+
 /// Every error the core reports. `Copy` and allocation-free, so that a real-time query can
 /// return one instead of panicking.
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
@@ -78,6 +80,14 @@ pub enum CoreError {
         state: &'static str,
         /// Why.
         reason: &'static str,
+    },
+    /// The safety supervisor faulted (a run stops on it).
+    #[error("safety fault at {time_s} s: {cause:?}")]
+    SafetyFault {
+        /// When [s].
+        time_s: f64,
+        /// Why, with its values.
+        cause: FaultCause,
     },
     /// A queried position is NaN or infinite.
     #[error("position ({x}, {y}) is not finite: expected finite coordinates [m]")]

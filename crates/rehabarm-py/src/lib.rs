@@ -9,6 +9,8 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use rehabarm_core::{repulsive, CoreError, FieldParams, Polygon};
 
+mod sim;
+
 /// A field of an error, as Python will see it.
 enum Detail {
     Index(usize),
@@ -16,7 +18,7 @@ enum Detail {
 }
 
 /// Raise `rehabarm.errors.<class>(message)` with `kind` and `details` set where it has them.
-fn raise(
+pub(crate) fn raise(
     py: Python<'_>,
     class: &str,
     message: String,
@@ -46,7 +48,7 @@ fn raise(
 
 /// The one mapping of core errors to Python exceptions. `context` prefixes the message
 /// (`"points_m row 3"`).
-fn core_error(py: Python<'_>, err: CoreError, context: &str) -> PyErr {
+pub(crate) fn core_error(py: Python<'_>, err: CoreError, context: &str) -> PyErr {
     let message = if context.is_empty() {
         err.to_string()
     } else {
@@ -99,6 +101,13 @@ fn core_error(py: Python<'_>, err: CoreError, context: &str) -> PyErr {
             &[("x", Detail::Value(x)), ("y", Detail::Value(y))],
         ),
         CoreError::NoCrossing => raise(py, "BoundaryError", message, "NoCrossing", &[]),
+        CoreError::SafetyFault { time_s, .. } => raise(
+            py,
+            "SafetyFaultError",
+            message,
+            "",
+            &[("time_s", Detail::Value(time_s))],
+        ),
         CoreError::InvalidParameter { .. }
         | CoreError::NonFinitePosition { .. }
         | CoreError::NonFiniteValue { .. } => raise(py, "InputError", message, "", &[]),
@@ -283,5 +292,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", rehabarm_core::VERSION)?;
     m.add_function(wrap_pyfunction!(core_version, m)?)?;
     m.add_class::<RepulsiveField>()?;
+    m.add_function(wrap_pyfunction!(sim::simulate, m)?)?;
     Ok(())
 }

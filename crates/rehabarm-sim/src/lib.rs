@@ -2,7 +2,9 @@
 //! [`rehabarm_core::Device`] like any other.
 
 pub mod device;
+pub mod run;
 pub mod subject;
 
 pub use device::SimDevice;
+pub use run::{run_rounds, RoundSpec, Row};
 pub use subject::{SubjectParams, Task, VirtualSubject};

@@ -11,6 +11,9 @@
 //!   s, Franklin & Wolpert 2011), with a stiffness the subject keeps stable for that delay,
 //!   `K = min(K_max, 0.3 / (k_hat delay))` (hand stiffness up to a few hundred N/m, Burdet et
 //!   al. 2001).
+//!   Without a movement to make (at rest, before a task starts), the hand holds where it is
+//!   with the same feedback. The arm's passive damping, about 10 N s/m at the hand (Perreault
+//!   et al. 2004), resists motion at once, without delay.
 //! * **Limits.** Hill's force-velocity relation (Hill 1938) caps the force the hand exerts at
 //!   its speed: `F_max(v) = F0 (1 - v / v_max) / (1 + v / (a v_max))`, F0 the force the
 //!   subject is willing to exert (a comfortable effort, not the isometric maximum).
@@ -34,6 +37,8 @@ pub struct SubjectParams {
     pub stiffness_n_m: f64,
     /// Prior estimate of the handle's admittance, before any movement [(m/s)/N].
     pub admittance_prior: f64,
+    /// The arm's passive (muscle) damping at the hand, instantaneous [N s/m].
+    pub passive_damping_ns_m: f64,
     /// Feedback delay [s].
     pub delay_s: f64,
     /// Largest force the hand exerts at rest, F0 of Hill's relation [N].
@@ -59,6 +64,7 @@ impl SubjectParams {
         SubjectParams {
             stiffness_n_m: 300.0,
             admittance_prior: 0.05,
+            passive_damping_ns_m: 10.0,
             delay_s: 0.1,
             max_force_n: 8.0,
             max_speed_m_s: 1.5,
@@ -141,6 +147,7 @@ pub struct VirtualSubject {
     last_time_s: f64,
     k_hat: f64,
     applied: [f64; 2],
+    hold: Option<[f64; 2]>,
 }
 
 fn mj(tau: f64) -> (f64, f64) {
@@ -169,6 +176,7 @@ impl VirtualSubject {
             history: Box::new([(f64::NEG_INFINITY, [0.0; 2], [0.0; 2], [0.0; 2]); HISTORY]),
             k_hat: params.admittance_prior,
             applied: [0.0; 2],
+            hold: None,
             newest: 0,
             count: 0,
             last_time_s: f64::NAN,
@@ -302,11 +310,19 @@ impl VirtualSubject {
                 self.k_hat = self.k_hat.clamp(1e-3, 1.0);
             }
         }
+        let intent = match self.intent(t) {
+            Some(i) => {
+                self.hold = None;
+                Some(i)
+            }
+            None => Some((*self.hold.get_or_insert(x), [0.0; 2])), // hold where the hand is
+        };
         let mut f = [0.0; 2];
-        if let (Some((xd, vd)), Some((_, xp, _, _))) = (self.intent(t), perceived) {
+        if let (Some((xd, vd)), Some((_, xp, _, _))) = (intent, perceived) {
             let stiffness = p.stiffness_n_m.min(0.3 / (self.k_hat * p.delay_s));
             for k in 0..2 {
-                f[k] = vd[k] / self.k_hat + stiffness * (xd[k] - xp[k]);
+                f[k] = vd[k] / self.k_hat + stiffness * (xd[k] - xp[k])
+                    - p.passive_damping_ns_m * v[k];
             }
         }
         let magnitude = (f[0] * f[0] + f[1] * f[1]).sqrt();

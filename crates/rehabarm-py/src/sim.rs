@@ -1,0 +1,163 @@
+//! `rehabarm._core.simulate`: a simulated session's rounds, run in Rust without the GIL.
+
+use numpy::ndarray::{Array1, Array2, Array3};
+use numpy::{IntoPyArray, PyReadonlyArray2};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use rehabarm_core::{
+    AxisParams, Controller, ControllerConfig, CoreError, LevelMapping, Polygon, SafetyLimits,
+    Supervisor,
+};
+use rehabarm_sim::{run_rounds, RoundSpec, Row, SimDevice, SubjectParams, Task, VirtualSubject};
+
+use crate::{core_error, raise};
+
+/// A task as Python describes it: ("reach", [from, to], duration_s, start_s), ("trace", path,
+/// speed_m_s, start_s) or ("rest", [], 0, 0).
+type TaskSpec = (String, Vec<[f64; 2]>, f64, f64);
+
+fn task(py: Python<'_>, spec: &TaskSpec) -> PyResult<Task> {
+    let (kind, points, value, start_s) = spec;
+    match kind.as_str() {
+        "rest" => Ok(Task::Rest),
+        "reach" if points.len() == 2 => {
+            Ok(Task::Reach { from: points[0], to: points[1], duration_s: *value, start_s: *start_s })
+        }
+        "trace" if points.len() >= 3 => {
+            Ok(Task::Trace { path: points.clone(), speed_m_s: *value, start_s: *start_s })
+        }
+        _ => Err(raise(
+            py,
+            "InputError",
+            format!("task {kind:?} with {} points: expected reach (2 points), trace (3 or more) or rest", points.len()),
+            "",
+            &[],
+        )),
+    }
+}
+
+fn polygon(
+    py: Python<'_>,
+    array: &PyReadonlyArray2<'_, f64>,
+    reference: [f64; 2],
+) -> PyResult<Polygon> {
+    let a = array.as_array();
+    let v: Vec<[f64; 2]> = a.rows().into_iter().map(|r| [r[0], r[1]]).collect();
+    Polygon::new(&v, reference).map_err(|e| core_error(py, e, ""))
+}
+
+/// Run rounds of the virtual subject on the simulated robot under the controller.
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (boundaries, references, walls, travel_m, start_m, left, right, durations_s,
+                    k, eta, fm_ue, seed, dt_s=0.001, mass_kg=0.5, d0_m=0.1, gain_nm=1.0,
+                    ramp_s=0.1, limits=None))]
+pub fn simulate<'py>(
+    py: Python<'py>,
+    boundaries: (PyReadonlyArray2<'py, f64>, PyReadonlyArray2<'py, f64>),
+    references: [[f64; 2]; 2],
+    walls: (PyReadonlyArray2<'py, f64>, PyReadonlyArray2<'py, f64>),
+    travel_m: [[[f64; 2]; 3]; 2],
+    start_m: [[f64; 3]; 2],
+    left: Vec<TaskSpec>,
+    right: Vec<TaskSpec>,
+    durations_s: Vec<f64>,
+    k: [f64; 2],
+    eta: [f64; 2],
+    fm_ue: [f64; 2],
+    seed: u64,
+    dt_s: f64,
+    mass_kg: f64,
+    d0_m: f64,
+    gain_nm: f64,
+    ramp_s: f64,
+    limits: Option<[f64; 7]>,
+) -> PyResult<Bound<'py, PyDict>> {
+    if left.len() != durations_s.len() || right.len() != durations_s.len() {
+        return Err(raise(
+            py,
+            "InputError",
+            "left, right and durations_s: expected one entry per round".into(),
+            "",
+            &[],
+        ));
+    }
+    let fields = [
+        polygon(py, &boundaries.0, references[0])?,
+        polygon(py, &boundaries.1, references[1])?,
+    ];
+    let hard = [
+        polygon(py, &walls.0, references[0])?,
+        polygon(py, &walls.1, references[1])?,
+    ];
+    let [max_force_n, max_speed_m_s, sensor_range_n, max_sample_age_s, device_timeout_s, session_timeout_s, small_force_n] =
+        limits.unwrap_or([80.0, 1.0, 200.0, 0.005, 0.02, 1.0, 3.0]);
+    let safety = SafetyLimits {
+        max_force_n,
+        max_speed_m_s,
+        sensor_range_n,
+        max_sample_age_s,
+        device_timeout_s,
+        session_timeout_s,
+        small_force_n,
+        ramp_s: 0.1,
+        walls: [Some(hard[0].clone()), Some(hard[1].clone())],
+        travel_m,
+    };
+    let rounds = durations_s
+        .iter()
+        .zip(left.iter().zip(&right))
+        .map(|(d, (l, r))| {
+            Ok(RoundSpec {
+                left: task(py, l)?,
+                right: task(py, r)?,
+                duration_s: *d,
+            })
+        })
+        .collect::<PyResult<Vec<_>>>()?;
+    let setup = || -> Result<(Controller, SimDevice), CoreError> {
+        let config = ControllerConfig {
+            boundaries: fields,
+            base: AxisParams::new(mass_kg, 1.0, 0.0, 0.0)?,
+            mapping: LevelMapping::Compliance,
+            d0_m,
+            gain_nm,
+            ramp_s,
+            k0: k,
+            eta0: eta,
+        };
+        let subjects = [
+            VirtualSubject::new(SubjectParams::impaired(fm_ue[0]), seed.wrapping_mul(2)),
+            VirtualSubject::new(SubjectParams::impaired(fm_ue[1]), seed.wrapping_mul(2) + 1),
+        ];
+        let device = SimDevice::new(subjects, start_m, travel_m, 0.002)?;
+        Ok((Controller::new(config, Supervisor::new(safety)?)?, device))
+    };
+    let (mut controller, mut device) = setup().map_err(|e| core_error(py, e, ""))?;
+    let total: f64 = rounds.iter().map(|r| r.duration_s).sum();
+    let mut rows: Vec<Row> = Vec::with_capacity((total / dt_s) as usize + rounds.len() + 1);
+    let started = std::time::Instant::now();
+    let result = py.detach(|| run_rounds(&mut controller, &mut device, &rounds, dt_s, &mut rows));
+    let wall_s = started.elapsed().as_secs_f64();
+    let simulated_s = result.map_err(|e| core_error(py, e, ""))?;
+    let n = rows.len();
+    let round = Array1::from_iter(rows.iter().map(|r| r.round));
+    let t = Array1::from_iter(rows.iter().map(|r| r.t_s));
+    let pick = |f: &dyn Fn(&Row) -> [[f64; 2]; 2]| {
+        Array3::from_shape_fn((n, 2, 2), |(i, h, a)| f(&rows[i])[h][a])
+    };
+    let position = pick(&|r| r.position_m);
+    let human = pick(&|r| r.force_human_n);
+    let rep = pick(&|r| r.force_rep_n);
+    let inside = Array2::from_shape_fn((n, 2), |(i, h)| rows[i].inside[h]);
+    let out = PyDict::new(py);
+    out.set_item("round", round.into_pyarray(py))?;
+    out.set_item("t_s", t.into_pyarray(py))?;
+    out.set_item("position_m", position.into_pyarray(py))?;
+    out.set_item("force_human_n", human.into_pyarray(py))?;
+    out.set_item("force_rep_n", rep.into_pyarray(py))?;
+    out.set_item("inside", inside.into_pyarray(py))?;
+    out.set_item("simulated_s", simulated_s)?;
+    out.set_item("sim_wall_s", wall_s)?;
+    Ok(out)
+}
