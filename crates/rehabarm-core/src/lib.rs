@@ -14,6 +14,7 @@ pub mod error;
 pub mod field;
 pub mod geometry;
 pub mod ramp;
+pub mod runtime;
 pub mod safety;
 
 pub use admittance::{AxisParams, AxisState, LevelMapping};
@@ -23,6 +24,7 @@ pub use error::CoreError;
 pub use field::{repulsive, FieldParams, FieldSample};
 pub use geometry::{Boundary, Obstacle, Point2, Polygon};
 pub use ramp::Ramp;
+pub use runtime::{spawn, LoopCommand, LoopConfig, LoopHandle, LoopReport, PeriodStats};
 pub use safety::{
     DeviceSample, FaultCause, FaultEvent, HandleSample, SafetyLimits, SafetyState, Supervisor,
     Verdict,
