@@ -5,7 +5,7 @@ from typing import Any, final
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["RepulsiveField", "__version__", "core_version", "simulate"]
+__all__ = ["RepulsiveField", "__version__", "core_version", "emulate", "simulate"]
 
 __version__: str
 
@@ -70,3 +70,13 @@ def simulate(
     ramp_s: float = 0.1,
     limits: list[float] | None = None,
 ) -> dict[str, Any]: ...
+def emulate(
+    host: str,
+    port: int,
+    start_m: list[list[float]],
+    travel_m: list[list[list[float]]],
+    rate_hz: float = 1000.0,
+    loss: float = 0.0,
+    seed: int = 0,
+    duration_s: float = 0.0,
+) -> dict[str, int]: ...

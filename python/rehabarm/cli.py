@@ -356,6 +356,43 @@ def simulate(
 
 
 @app.command()
+def emulate(
+    port: Annotated[int, typer.Option("--port", help="UDP port to serve on.")] = 9870,
+    host: Annotated[str, typer.Option("--host", help="Address to serve on.")] = "127.0.0.1",
+    setup: SetupOpt = None,
+    loss: Annotated[float, typer.Option("--loss", help="Fraction of samples to drop.")] = 0.0,
+    rate_hz: Annotated[float, typer.Option("--rate-hz", help="Sample rate [Hz].")] = 1000.0,
+    duration_s: Annotated[
+        float, typer.Option("--duration-s", help="Stop after this long (0: until Ctrl-C).")
+    ] = 0.0,
+    seed: SeedOpt = 0,
+) -> None:
+    """Serve the UDP robot protocol (docs/protocol.md) from the simulated robot."""
+    from rehabarm import _core
+    from rehabarm.plots import PAPER_TARGETS_MM
+
+    if not 0 < port < 65536:
+        raise InputError(f"--port {port}: expected 1..65535")
+    if not 0.0 <= loss <= 1.0:
+        raise InputError(f"--loss {loss:g}: expected a fraction in [0, 1]")
+    stp = load_setup(setup)
+    start = [
+        [x * 1e-3, y * 1e-3, stp.plane_z_m]
+        for x, y in (PAPER_TARGETS_MM["left"][0], PAPER_TARGETS_MM["right"][0])
+    ]
+    travel = [stp.travel_m(s).tolist() for s in SIDES]
+    print(
+        f"rehabarm emulator on udp://{host}:{port} ({rate_hz:g} Hz, loss {loss:g})",
+        file=sys.stderr,
+        flush=True,
+    )
+    stats = _core.emulate(
+        host, port, start, travel, rate_hz=rate_hz, loss=loss, seed=seed, duration_s=duration_s
+    )
+    typer.echo(json.dumps(stats))
+
+
+@app.command()
 def demo(
     out: Annotated[Path, typer.Option("--out", help="Output directory.")] = Path("out/demo"),
     seed: SeedOpt = 0,

@@ -16,6 +16,7 @@ pub mod geometry;
 pub mod ramp;
 pub mod runtime;
 pub mod safety;
+pub mod udp;
 
 pub use admittance::{AxisParams, AxisState, LevelMapping};
 pub use controller::{Controller, ControllerConfig, TickSample};
@@ -29,6 +30,7 @@ pub use safety::{
     DeviceSample, FaultCause, FaultEvent, HandleSample, SafetyLimits, SafetyState, Supervisor,
     Verdict,
 };
+pub use udp::{LinkStats, UdpDevice};
 
 /// Version of this crate, identical to the Python package version (one workspace version).
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

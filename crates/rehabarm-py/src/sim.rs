@@ -161,3 +161,75 @@ pub fn simulate<'py>(
     out.set_item("sim_wall_s", wall_s)?;
     Ok(out)
 }
+
+/// Serve the UDP robot protocol from a simulated robot with resting virtual subjects, until
+/// `duration_s` has passed (0: until interrupted). Returns the emulator's counters.
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (host, port, start_m, travel_m, rate_hz=1000.0, loss=0.0, seed=0, duration_s=0.0))]
+pub fn emulate<'py>(
+    py: Python<'py>,
+    host: String,
+    port: u16,
+    start_m: [[f64; 3]; 2],
+    travel_m: [[[f64; 2]; 3]; 2],
+    rate_hz: f64,
+    loss: f64,
+    seed: u64,
+    duration_s: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+
+    let subjects = [
+        VirtualSubject::new(SubjectParams::healthy(), seed.wrapping_mul(2)),
+        VirtualSubject::new(SubjectParams::healthy(), seed.wrapping_mul(2) + 1),
+    ];
+    let sim =
+        SimDevice::new(subjects, start_m, travel_m, 0.002).map_err(|e| core_error(py, e, ""))?;
+    let socket = std::net::UdpSocket::bind((host.as_str(), port)).map_err(|e| {
+        raise(
+            py,
+            "InputError",
+            format!("cannot listen on {host}:{port}: {e}"),
+            "",
+            &[],
+        )
+    })?;
+    let config = rehabarm_sim::EmulatorConfig {
+        rate_hz,
+        loss,
+        seed,
+        duration_s,
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    let stop_thread = Arc::clone(&stop);
+    let worker =
+        std::thread::spawn(move || rehabarm_sim::serve(&socket, sim, config, &stop_thread));
+    while !worker.is_finished() {
+        py.detach(|| std::thread::sleep(std::time::Duration::from_millis(50)));
+        if let Err(interrupted) = py.check_signals() {
+            stop.store(true, Ordering::Relaxed);
+            let _ = worker.join();
+            return Err(interrupted);
+        }
+    }
+    let stats = worker
+        .join()
+        .map_err(|_| {
+            raise(
+                py,
+                "RehabarmError",
+                "the emulator thread panicked".into(),
+                "",
+                &[],
+            )
+        })?
+        .map_err(|e| core_error(py, e, ""))?;
+    let out = PyDict::new(py);
+    out.set_item("sent", stats.sent)?;
+    out.set_item("dropped", stats.dropped)?;
+    out.set_item("commands", stats.commands)?;
+    out.set_item("refused", stats.refused)?;
+    Ok(out)
+}

@@ -2,9 +2,11 @@
 //! [`rehabarm_core::Device`] like any other.
 
 pub mod device;
+pub mod emulator;
 pub mod run;
 pub mod subject;
 
 pub use device::SimDevice;
+pub use emulator::{serve, EmulatorConfig, EmulatorStats};
 pub use run::{run_rounds, RoundSpec, Row};
 pub use subject::{SubjectParams, Task, VirtualSubject};
