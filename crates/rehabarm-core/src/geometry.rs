@@ -7,7 +7,8 @@
 //! tells inside from outside.
 //!
 //! Every query line passes through `C`, so the edges are indexed once by the angle they subtend
-//! seen from `C`: a query looks at the one or two edges in its angular bin instead of all `M`.
+//! seen from `C` (a pseudo-angle, monotonic in the true one and cheaper): a query looks at the
+//! one or two edges in its angular bin instead of all `M`.
 
 use crate::error::CoreError;
 
@@ -98,13 +99,31 @@ fn segments_intersect(a: Point2, b: Point2, c: Point2, d: Point2) -> bool {
         || (o1 != o2 && o3 != o4)
 }
 
-fn wrap_angle(a: f64) -> f64 {
-    let two_pi = std::f64::consts::TAU;
-    let mut r = a % two_pi;
-    if r <= -std::f64::consts::PI {
-        r += two_pi;
-    } else if r > std::f64::consts::PI {
-        r -= two_pi;
+/// A pseudo-angle of a non-zero direction in [0, 4): monotonic in the true angle, a half
+/// turn is exactly 2, and it costs a division where `atan2` costs tens of nanoseconds (the
+/// "diamond angle"). The angular index only needs the order of directions, not their angles.
+fn pseudo_angle(v: Point2) -> f64 {
+    let (x, y) = (v[0], v[1]);
+    if y >= 0.0 {
+        if x >= 0.0 {
+            y / (x + y)
+        } else {
+            1.0 - x / (-x + y)
+        }
+    } else if x < 0.0 {
+        2.0 - y / (-x - y)
+    } else {
+        3.0 + x / (x - y)
+    }
+}
+
+/// A pseudo-angle difference wrapped into (-2, 2] (a half turn either way).
+fn wrap_pseudo(d: f64) -> f64 {
+    let mut r = d % 4.0;
+    if r <= -2.0 {
+        r += 4.0;
+    } else if r > 2.0 {
+        r -= 4.0;
     }
     r
 }
@@ -219,8 +238,9 @@ impl Polygon {
             .fold(f64::INFINITY, f64::min)
     }
 
-    fn bin_of(&self, angle: f64) -> usize {
-        let x = (angle + std::f64::consts::PI) / std::f64::consts::TAU * self.bins as f64;
+    /// The bin of a pseudo-angle (any real: taken modulo a full turn, 4).
+    fn bin_of(&self, pseudo: f64) -> usize {
+        let x = pseudo / 4.0 * self.bins as f64;
         (x.floor() as isize).rem_euclid(self.bins as isize) as usize
     }
 
@@ -230,20 +250,20 @@ impl Polygon {
         let n = self.vertices.len();
         self.bins = (2 * n).next_power_of_two().clamp(64, 1 << 16);
         let bins = self.bins as isize;
-        let width = std::f64::consts::TAU / self.bins as f64;
+        let width = 4.0 / self.bins as f64;
         let c = self.reference;
         let spans: Vec<(isize, isize)> = (0..n)
             .map(|i| {
                 let (a, b) = self.edge(i);
-                let angle_a = sub(a, c)[1].atan2(sub(a, c)[0]);
-                let delta = wrap_angle(sub(b, c)[1].atan2(sub(b, c)[0]) - angle_a);
+                let angle_a = pseudo_angle(sub(a, c));
+                let delta = wrap_pseudo(pseudo_angle(sub(b, c)) - angle_a);
                 let (start, end) = if delta >= 0.0 {
                     (angle_a, angle_a + delta)
                 } else {
                     (angle_a + delta, angle_a)
                 };
-                let first = ((start + std::f64::consts::PI) / width).floor() as isize - 1;
-                let last = ((end + std::f64::consts::PI) / width).floor() as isize + 1;
+                let first = (start / width).floor() as isize - 1;
+                let last = (end / width).floor() as isize + 1;
                 (first, last.min(first + bins - 1))
             })
             .collect();
@@ -285,7 +305,7 @@ impl Polygon {
         let u = [direction[0] / norm, direction[1] / norm];
         let c = self.reference;
         let mut best: Option<(f64, Point2)> = None;
-        for &e in self.bin_edges(self.bin_of(u[1].atan2(u[0]))) {
+        for &e in self.bin_edges(self.bin_of(pseudo_angle(u))) {
             let (a, b) = self.edge(e as usize);
             let (sa, sb) = (cross(u, sub(a, c)), cross(u, sub(b, c)));
             if (sa > 0.0) == (sb > 0.0) {
@@ -360,14 +380,14 @@ impl Boundary<2> for Polygon {
         } else {
             [1.0, 0.0]
         };
-        let angle = u[1].atan2(u[0]);
+        let angle = pseudo_angle(u);
         let mut best = f64::INFINITY;
         let mut best_point = c;
         let mut beyond = 0u32;
         let mut found = false;
         for (bin, forward) in [
             (self.bin_of(angle), true),
-            (self.bin_of(angle + std::f64::consts::PI), false),
+            (self.bin_of(angle + 2.0), false),
         ] {
             for &e in self.bin_edges(bin) {
                 let (a, b) = self.edge(e as usize);

@@ -268,14 +268,31 @@ impl VirtualSubject {
     }
 
     fn perceived(&self, t: f64) -> Option<Moment> {
-        let target = t - self.params.delay_s;
-        for back in 0..self.count {
-            let moment = self.history[(self.newest + HISTORY - back) % HISTORY];
-            if moment.0 <= target {
-                return Some(moment);
-            }
+        if self.count == 0 {
+            return None;
         }
-        (self.count > 0).then(|| self.history[(self.newest + HISTORY + 1 - self.count) % HISTORY])
+        let target = t - self.params.delay_s;
+        let at = |back: usize| self.history[(self.newest + HISTORY - back) % HISTORY];
+        // at a steady tick the delay is a fixed number of samples back: start the search there
+        let newest = at(0).0;
+        let step = if self.count > 1 {
+            newest - at(1).0
+        } else {
+            0.0
+        };
+        let mut back = if step > 0.0 {
+            ((newest - target) / step).floor() as usize
+        } else {
+            0
+        };
+        back = back.min(self.count - 1);
+        while back > 0 && at(back - 1).0 <= target {
+            back -= 1; // a later sample is old enough too
+        }
+        while back + 1 < self.count && at(back).0 > target {
+            back += 1; // not old enough yet
+        }
+        Some(at(back))
     }
 
     /// The subject's current estimate of the handle's admittance [(m/s)/N].
