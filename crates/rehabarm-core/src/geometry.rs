@@ -238,17 +238,18 @@ impl Polygon {
             .fold(f64::INFINITY, f64::min)
     }
 
-    /// The bin of a pseudo-angle (any real: taken modulo a full turn, 4).
+    /// The bin of a pseudo-angle in [0, 6) (a direction, or the opposite one: plus 2).
     fn bin_of(&self, pseudo: f64) -> usize {
-        let x = pseudo / 4.0 * self.bins as f64;
-        (x.floor() as isize).rem_euclid(self.bins as isize) as usize
+        // non-negative, so truncation is floor; bins is a power of two
+        ((pseudo * 0.25 * self.bins as f64) as usize) & (self.bins - 1)
     }
 
     /// Index every edge under the angular bins it subtends from the reference (plus one bin of
     /// margin each side for rounding), in compressed rows.
     fn build_index(&mut self) {
         let n = self.vertices.len();
-        self.bins = (2 * n).next_power_of_two().clamp(64, 1 << 16);
+        // about eight bins an edge: a bin then lists little more than the edge it looks at
+        self.bins = (8 * n).next_power_of_two().clamp(64, 1 << 16);
         let bins = self.bins as isize;
         let width = 4.0 / self.bins as f64;
         let c = self.reference;

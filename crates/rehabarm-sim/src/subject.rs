@@ -140,7 +140,6 @@ pub struct VirtualSubject {
     cumulative: Vec<f64>,
     rng: Pcg64Mcg,
     noise: [f64; 2],
-    tremor_phase: [f64; 2],
     history: Box<[Moment; HISTORY]>,
     newest: usize,
     count: usize,
@@ -148,6 +147,10 @@ pub struct VirtualSubject {
     k_hat: f64,
     applied: [f64; 2],
     hold: Option<[f64; 2]>,
+    // the noise's decay and the tremor's rotation for the last time step (recomputed when the
+    // step changes: at a steady rate, once)
+    step_cache: (f64, f64, f64, [f64; 2]),
+    tremor: [[f64; 2]; 2],
 }
 
 fn mj(tau: f64) -> (f64, f64) {
@@ -172,11 +175,15 @@ impl VirtualSubject {
             cumulative: Vec::new(),
             rng,
             noise: [0.0; 2],
-            tremor_phase,
             history: Box::new([(f64::NEG_INFINITY, [0.0; 2], [0.0; 2], [0.0; 2]); HISTORY]),
             k_hat: params.admittance_prior,
             applied: [0.0; 2],
             hold: None,
+            step_cache: (f64::NAN, 0.0, 0.0, [1.0, 0.0]),
+            tremor: [
+                [tremor_phase[0].cos(), tremor_phase[0].sin()],
+                [tremor_phase[1].cos(), tremor_phase[1].sin()],
+            ],
             newest: 0,
             count: 0,
             last_time_s: f64::NAN,
@@ -348,15 +355,21 @@ impl VirtualSubject {
             f = [f[0] * limit / magnitude, f[1] * limit / magnitude];
         }
         // band-limited signal-dependent noise (Ornstein-Uhlenbeck, 50 ms) and tremor
-        let tau = 0.05;
-        let a = (-dt / tau).exp();
-        let b = (1.0 - a * a).sqrt();
+        if dt != self.step_cache.0 {
+            let a = (-dt / 0.05).exp();
+            let w = std::f64::consts::TAU * p.tremor_hz * dt;
+            self.step_cache = (dt, a, (1.0 - a * a).sqrt(), [w.cos(), w.sin()]);
+        }
+        let (_, a, b, turn) = self.step_cache;
         for (k, fk) in f.iter_mut().enumerate() {
             let w: f64 = StandardNormal.sample(&mut self.rng);
             self.noise[k] = a * self.noise[k] + b * w;
-            let tremor =
-                p.tremor_n * (std::f64::consts::TAU * p.tremor_hz * t + self.tremor_phase[k]).sin();
-            *fk += p.noise_ratio * fk.abs() * self.noise[k] + tremor;
+            // the tremor's phasor turns by 2 pi f dt a tick (renormalised: no drift)
+            let [c, s] = self.tremor[k];
+            let (c, s) = (c * turn[0] - s * turn[1], c * turn[1] + s * turn[0]);
+            let norm = (c * c + s * s).sqrt();
+            self.tremor[k] = [c / norm, s / norm];
+            *fk += p.noise_ratio * fk.abs() * self.noise[k] + p.tremor_n * self.tremor[k][1];
         }
         self.applied = f;
         f
