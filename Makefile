@@ -56,11 +56,14 @@ test: lint install
 	cd tests && ../$(PY) -m mypy.stubtest rehabarm._core
 	$(PY) -m pytest
 
+# cyclictest (Debian's rt-tests) is the peer of the loop's timing in bench/bench_tick.py
 bench: install $(STAMPS)/bench-deps
+	@command -v cyclictest >/dev/null || { apt-get update -qq && apt-get install -y -qq rt-tests; }
 	$(PY) bench/bench_workspace.py
 	$(PY) bench/bench_field.py
 	$(PY) bench/bench_indicators.py
 	$(PY) bench/bench_difficulty.py
+	$(PY) bench/bench_tick.py
 
 clean:
 	rm -rf $(VENV) target out

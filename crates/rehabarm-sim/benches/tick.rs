@@ -6,7 +6,8 @@
 use std::time::Instant;
 
 use rehabarm_core::{
-    AxisParams, Controller, ControllerConfig, LevelMapping, Polygon, SafetyLimits, Supervisor,
+    spawn, AxisParams, Controller, ControllerConfig, LevelMapping, LoopConfig, Polygon,
+    SafetyLimits, Supervisor,
 };
 use rehabarm_sim::{run_rounds, RoundSpec, Row, SimDevice, SubjectParams, Task, VirtualSubject};
 
@@ -112,6 +113,21 @@ fn main() {
     let began = Instant::now();
     let simulated = run_rounds(&mut c, &mut dev, &spec, 0.001, &mut rows).unwrap();
     let wall = began.elapsed().as_secs_f64();
+    // the 1 kHz loop thread, 5,000 ticks: its periods
+    let (c, dev) = setup();
+    let report = spawn(
+        c,
+        dev,
+        LoopConfig {
+            max_ticks: 5_000,
+            ..LoopConfig::default()
+        },
+    )
+    .unwrap()
+    .join()
+    .unwrap();
+    let periods = &report.periods;
+    let period_us = |q: f64| periods.quantile_s(q) * 1e6;
     // the clock itself, to subtract mentally
     let began = Instant::now();
     for _ in 0..n {
@@ -121,12 +137,18 @@ fn main() {
     println!(
         "{{\"tick_median_ns\": {:.1}, \"tick_p99_ns\": {:.1}, \"tick_max_ns\": {:.1}, \"clock_ns\": {:.1}, \
          \"session_rounds\": 40, \"session_simulated_s\": {simulated:.3}, \"session_wall_s\": {wall:.6}, \
-         \"session_realtime_factor\": {:.1}, \"session_ns_per_tick\": {:.1}}}",
+         \"session_realtime_factor\": {:.1}, \"session_ns_per_tick\": {:.1}, \
+         \"loop_period_median_us\": {:.1}, \"loop_period_p99_us\": {:.1}, \"loop_overruns\": {}, \
+         \"loop_realtime_priority\": {}}}",
         q(0.5),
         q(0.99),
         ticks_ns[n - 1],
         clock_ns,
         simulated / wall,
         wall * 1e9 / rows.len() as f64,
+        period_us(0.5),
+        period_us(0.99),
+        periods.overruns(),
+        report.realtime.is_ok(),
     );
 }
