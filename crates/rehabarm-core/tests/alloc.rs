@@ -10,8 +10,7 @@ use std::cell::Cell;
 use common::TestRobot;
 use rehabarm_core::admittance::step;
 use rehabarm_core::{
-    repulsive, AxisParams, AxisState, Controller, ControllerConfig, DeviceSample, FieldParams,
-    HandleSample, LevelMapping, Polygon, SafetyLimits, Supervisor,
+    repulsive, AxisParams, AxisState, DeviceSample, FieldParams, HandleSample, Polygon, Supervisor,
 };
 
 struct Counting;
@@ -60,33 +59,7 @@ fn field_queries_do_not_allocate() {
 
 #[test]
 fn supervisor_and_admittance_ticks_do_not_allocate() {
-    let wall = |cx: f64| {
-        Polygon::new(
-            &[
-                [cx - 0.3, -0.3],
-                [cx + 0.3, -0.3],
-                [cx + 0.3, 0.3],
-                [cx - 0.3, 0.3],
-            ],
-            [cx, 0.0],
-        )
-        .expect("wall")
-    };
-    let limits = SafetyLimits {
-        max_force_n: 60.0,
-        max_speed_m_s: 0.8,
-        sensor_range_n: 200.0,
-        max_sample_age_s: 0.005,
-        device_timeout_s: 0.01,
-        session_timeout_s: 0.5,
-        small_force_n: 3.0,
-        ramp_s: 0.2,
-        walls: [Some(wall(-0.4)), Some(wall(0.4))],
-        travel_m: [
-            [[-0.75, -0.02], [-0.35, 0.35], [-0.1, 0.1]],
-            [[0.02, 0.75], [-0.35, 0.35], [-0.1, 0.1]],
-        ],
-    };
+    let limits = common::limits();
     let sample = |t: f64, fx: f64| DeviceSample {
         time_s: t,
         handles: [
@@ -124,44 +97,7 @@ fn supervisor_and_admittance_ticks_do_not_allocate() {
 
 #[test]
 fn controller_ticks_do_not_allocate() {
-    let wall = |cx: f64, half: f64| {
-        Polygon::new(
-            &[
-                [cx - half, -half],
-                [cx + half, -half],
-                [cx + half, half],
-                [cx - half, half],
-            ],
-            [cx, 0.0],
-        )
-        .expect("wall")
-    };
-    let limits = SafetyLimits {
-        max_force_n: 60.0,
-        max_speed_m_s: 0.8,
-        sensor_range_n: 200.0,
-        max_sample_age_s: 0.005,
-        device_timeout_s: 0.01,
-        session_timeout_s: 0.5,
-        small_force_n: 3.0,
-        ramp_s: 0.2,
-        walls: [Some(wall(-0.4, 0.35)), Some(wall(0.4, 0.35))],
-        travel_m: [
-            [[-0.8, -0.02], [-0.4, 0.4], [-0.1, 0.1]],
-            [[0.02, 0.8], [-0.4, 0.4], [-0.1, 0.1]],
-        ],
-    };
-    let config = ControllerConfig {
-        boundaries: [wall(-0.4, 0.3), wall(0.4, 0.3)],
-        base: AxisParams::new(0.5, 1.0, 0.0, 0.0).expect("base"),
-        mapping: LevelMapping::Compliance,
-        d0_m: 0.1,
-        gain_nm: 1.0,
-        ramp_s: 0.1,
-        k0: [0.05, 0.05],
-        eta0: [400.0, 400.0],
-    };
-    let mut c = Controller::new(config, Supervisor::new(limits).expect("limits")).expect("config");
+    let mut c = common::controller(common::limits(), 0.5, 0.05);
     let mut robot = TestRobot::new();
     c.tick(&mut robot, 0.0);
     c.supervisor().arm().expect("arm");

@@ -7,50 +7,17 @@ use std::time::{Duration, Instant};
 
 use common::TestRobot;
 use rehabarm_core::{
-    spawn, AxisParams, Controller, ControllerConfig, FaultCause, LevelMapping, LoopCommand,
-    LoopConfig, PeriodStats, Polygon, SafetyLimits, Supervisor,
+    spawn, Controller, FaultCause, LoopCommand, LoopConfig, PeriodStats, SafetyLimits,
 };
-
-fn square(cx: f64, half: f64) -> Polygon {
-    Polygon::new(
-        &[
-            [cx - half, -half],
-            [cx + half, -half],
-            [cx + half, half],
-            [cx - half, half],
-        ],
-        [cx, 0.0],
-    )
-    .unwrap()
-}
 
 fn controller() -> Controller {
     let limits = SafetyLimits {
-        max_force_n: 60.0,
-        max_speed_m_s: 0.8,
-        sensor_range_n: 200.0,
-        max_sample_age_s: 0.005,
         device_timeout_s: 0.05,
         session_timeout_s: 5.0,
-        small_force_n: 3.0,
         ramp_s: 0.05,
-        walls: [Some(square(-0.4, 0.35)), Some(square(0.4, 0.35))],
-        travel_m: [
-            [[-0.8, -0.02], [-0.4, 0.4], [-0.1, 0.1]],
-            [[0.02, 0.8], [-0.4, 0.4], [-0.1, 0.1]],
-        ],
+        ..common::limits()
     };
-    let config = ControllerConfig {
-        boundaries: [square(-0.4, 0.3), square(0.4, 0.3)],
-        base: AxisParams::new(0.5, 1.0, 0.0, 0.0).unwrap(),
-        mapping: LevelMapping::Compliance,
-        d0_m: 0.1,
-        gain_nm: 1.0,
-        ramp_s: 0.1,
-        k0: [0.05, 0.05],
-        eta0: [400.0, 400.0],
-    };
-    Controller::new(config, Supervisor::new(limits).unwrap()).unwrap()
+    common::controller(limits, 0.5, 0.05)
 }
 
 #[test]

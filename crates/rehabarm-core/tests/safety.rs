@@ -3,26 +3,16 @@
 //! machine, the small-force check and the ramp.
 #![allow(clippy::expect_used, clippy::unwrap_used, clippy::panic)] // tests may panic
 
+mod common;
+
 use rehabarm_core::{
-    CoreError, DeviceSample, FaultCause, HandleSample, Polygon, SafetyLimits, SafetyState,
-    Supervisor,
+    CoreError, DeviceSample, FaultCause, HandleSample, SafetyLimits, SafetyState, Supervisor,
 };
 
 const DT: f64 = 0.001;
 
 fn limits() -> SafetyLimits {
-    let square = |cx: f64| {
-        Polygon::new(
-            &[
-                [cx - 0.3, -0.3],
-                [cx + 0.3, -0.3],
-                [cx + 0.3, 0.3],
-                [cx - 0.3, 0.3],
-            ],
-            [cx, 0.0],
-        )
-        .expect("wall")
-    };
+    let square = |cx: f64| common::square(cx, 0.3);
     SafetyLimits {
         max_force_n: 60.0,
         max_speed_m_s: 0.8,

@@ -1,7 +1,10 @@
 //! Shapes shared by the integration tests and the benchmark.
 #![allow(dead_code)]
 
-use rehabarm_core::{CoreError, Device, DeviceCommand, DeviceSample, HandleSample, Point2};
+use rehabarm_core::{
+    AxisParams, Controller, ControllerConfig, CoreError, Device, DeviceCommand, DeviceSample,
+    HandleSample, LevelMapping, Point2, Polygon, SafetyLimits, Supervisor,
+};
 
 /// A star-shaped polygon around the origin: `n` vertices at equal angles, radii from `radius`.
 pub fn star(n: usize, radius: impl Fn(usize) -> f64) -> Vec<Point2> {
@@ -86,4 +89,52 @@ impl Device for TestRobot {
         }
         Ok(())
     }
+}
+
+/// An axis-aligned square of half-width `half` centred at (`cx`, 0), referenced at its centre.
+pub fn square(cx: f64, half: f64) -> Polygon {
+    Polygon::new(
+        &[
+            [cx - half, -half],
+            [cx + half, -half],
+            [cx + half, half],
+            [cx - half, half],
+        ],
+        [cx, 0.0],
+    )
+    .expect("a square")
+}
+
+/// Limits for a test bench: walls 0.35 m around each handle's field of 0.3 m.
+pub fn limits() -> SafetyLimits {
+    SafetyLimits {
+        max_force_n: 60.0,
+        max_speed_m_s: 0.8,
+        sensor_range_n: 200.0,
+        max_sample_age_s: 0.005,
+        device_timeout_s: 0.01,
+        session_timeout_s: 0.5,
+        small_force_n: 3.0,
+        ramp_s: 0.2,
+        walls: [Some(square(-0.4, 0.35)), Some(square(0.4, 0.35))],
+        travel_m: [
+            [[-0.8, -0.02], [-0.4, 0.4], [-0.1, 0.1]],
+            [[0.02, 0.8], [-0.4, 0.4], [-0.1, 0.1]],
+        ],
+    }
+}
+
+/// A controller on square fields of 0.3 m with `limits`, virtual mass `mass_kg` and level `k`.
+pub fn controller(limits: SafetyLimits, mass_kg: f64, k: f64) -> Controller {
+    let config = ControllerConfig {
+        boundaries: [square(-0.4, 0.3), square(0.4, 0.3)],
+        base: AxisParams::new(mass_kg, 1.0, 0.0, 0.0).expect("base"),
+        mapping: LevelMapping::Compliance,
+        d0_m: 0.1,
+        gain_nm: 1.0,
+        ramp_s: 0.1,
+        k0: [k, k],
+        eta0: [400.0, 400.0],
+    };
+    Controller::new(config, Supervisor::new(limits).expect("limits")).expect("config")
 }
