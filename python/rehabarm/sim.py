@@ -18,13 +18,14 @@ The hard wall of the supervisor is the workspace boundary grown by ``wall_margin
 
 from __future__ import annotations
 
-import csv
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pa_csv
 import shapely
 from numpy.typing import NDArray
 from shapely.geometry import Polygon
@@ -72,27 +73,31 @@ class SimResult:
         return int(self.round.max()) + 1 if len(self.round) else 0
 
     def write_csv(self, path: str | Path) -> None:
-        """Write the samples as ``round,side,t_s,x_mm,y_mm,fx_human_n,...`` rows, both sides."""
-        n = len(self.t_s)
-        with Path(path).open("w", newline="", encoding="utf-8") as f:
-            writer = csv.writer(f)
-            writer.writerow(CSV_COLUMNS)
-            for h, side in enumerate(SIDES):
-                block = np.column_stack(
-                    [
-                        self.round,
-                        self.t_s,
-                        self.position_m[:, h] * 1e3,
-                        self.force_human_n[:, h],
-                        self.force_rep_n[:, h],
-                    ]
-                )
-                rows = (
-                    (int(r), side, f"{t:.6f}", *(f"{v:.6g}" for v in rest))
-                    for r, t, *rest in block.tolist()
-                )
-                writer.writerows(rows)
-            del n
+        """Write the samples as ``round,side,t_s,x_mm,y_mm,fx_human_n,...`` rows, both sides.
+
+        One table per side, written by pyarrow's CSV writer (C++): a 40-round session's
+        240,000 rows take a fraction of a second.
+        """
+        tables = []
+        for h, side in enumerate(SIDES):
+            n = len(self.t_s)
+            # rounded to well below what a sensor resolves (1 us, 0.1 um, 10 uN): shorter text
+            columns = {
+                "round": pa.array(self.round.astype(np.int64)),
+                "side": pa.array(np.full(n, side)),
+                "t_s": pa.array(np.round(self.t_s, 6)),
+                "x_mm": pa.array(np.round(self.position_m[:, h, 0] * 1e3, 4)),
+                "y_mm": pa.array(np.round(self.position_m[:, h, 1] * 1e3, 4)),
+                "fx_human_n": pa.array(np.round(self.force_human_n[:, h, 0], 5)),
+                "fy_human_n": pa.array(np.round(self.force_human_n[:, h, 1], 5)),
+                "fx_rep_n": pa.array(np.round(self.force_rep_n[:, h, 0], 5)),
+                "fy_rep_n": pa.array(np.round(self.force_rep_n[:, h, 1], 5)),
+            }
+            tables.append(pa.table(columns))
+        options = pa_csv.WriteOptions(include_header=False, quoting_style="none")
+        with Path(path).open("wb") as f:
+            f.write((",".join(CSV_COLUMNS) + "\n").encode())
+            pa_csv.write_csv(pa.concat_tables(tables), f, write_options=options)
 
 
 def _task_tuple(kind: str, points: NDArray[np.float64], value: float, start_s: float) -> tuple:
