@@ -13,20 +13,14 @@ const DT: f64 = 0.001;
 
 fn limits() -> SafetyLimits {
     let square = |cx: f64| common::square(cx, 0.3);
+    // the bench's limits, with walls and travel closer in, for the wall and travel tests
     SafetyLimits {
-        max_force_n: 60.0,
-        max_speed_m_s: 0.8,
-        sensor_range_n: 200.0,
-        max_sample_age_s: 0.005,
-        device_timeout_s: 0.01,
-        session_timeout_s: 0.5,
-        small_force_n: 3.0,
-        ramp_s: 0.2,
         walls: [Some(square(-0.4)), Some(square(0.4))],
         travel_m: [
             [[-0.75, -0.02], [-0.35, 0.35], [-0.1, 0.1]],
             [[0.02, 0.75], [-0.35, 0.35], [-0.1, 0.1]],
         ],
+        ..common::limits()
     }
 }
 
