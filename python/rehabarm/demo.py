@@ -62,7 +62,7 @@ def run_demo(
     save(plot_workspaces(all_spaces, labels=[f"{h:.0f} mm" for h in DEMO_HEIGHTS_MM]), figure)
 
     table = Table(title="Workspaces at the handle height (device frame)")
-    for column in ("subject", "side", "area [cm^2]", "centre [mm]", "targets inside"):
+    for column in ("subject", "side", "area (cm²)", "centre (mm)", "targets inside"):
         table.add_column(column)
     for s in subjects:
         for side, w in s["workspace"].items():
