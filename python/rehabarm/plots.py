@@ -82,7 +82,7 @@ def plot_workspaces(
     ax.set_xlabel("x [mm] (device frame, to the subject's right)")
     ax.set_ylabel("y [mm] (towards the subject)")
     ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize="small")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncols=5, fontsize="small")
     if title:
         ax.set_title(title)
     return ax
