@@ -26,6 +26,7 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # help texts carry units in brackets, "[mm]": not markup
 )
 
 HeightOpt = Annotated[
@@ -40,6 +41,8 @@ SetupOpt = Annotated[
 ]
 SamplesOpt = Annotated[int, typer.Option("--samples", help="Joint configurations per side.")]
 SeedOpt = Annotated[int, typer.Option("--seed", help="Seed of the workspace sampler.")]
+JsonOpt = Annotated[bool, typer.Option("--json", help="Print the result as JSON.")]
+D0Opt = Annotated[float, typer.Option("--d0-mm", help="Range of the field d0 [mm].")]
 ResolutionOpt = Annotated[float, typer.Option("--resolution-mm", help="Boundary grid cell [mm].")]
 
 
@@ -70,7 +73,7 @@ def workspace(
     samples: SamplesOpt = 1_000_000,
     seed: SeedOpt = 0,
     resolution_mm: ResolutionOpt = 5.0,
-    as_json: Annotated[bool, typer.Option("--json", help="Print the workspaces as JSON.")] = False,
+    as_json: JsonOpt = False,
     plot: Annotated[
         Path | None, typer.Option("--plot", help="Write a figure (PNG/SVG/PDF).")
     ] = None,
@@ -111,7 +114,7 @@ def field(
     height_mm: HeightOpt = None,
     subject: SubjectOpt = None,
     setup: SetupOpt = None,
-    d0_mm: Annotated[float, typer.Option("--d0-mm", help="Range of the field d0 [mm].")] = 100.0,
+    d0_mm: D0Opt = 100.0,
     side: Annotated[str, typer.Option("--side", help="Which handle to draw.")] = "left",
     samples: SamplesOpt = 1_000_000,
     seed: SeedOpt = 0,
@@ -150,8 +153,8 @@ def calibrate(
     rule: Annotated[
         str, typer.Option("--rule", help="paper (grow until converged) or signed.")
     ] = "paper",
-    d0_mm: Annotated[float, typer.Option("--d0-mm", help="Range of the field d0 [mm].")] = 100.0,
-    as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
+    d0_mm: D0Opt = 100.0,
+    as_json: JsonOpt = False,
     plot: Annotated[Path | None, typer.Option("--plot", help="Figure like Figure 7.")] = None,
 ) -> None:
     """Replay recorded boundary-tracing rounds through the eta learner (Eq 8-11)."""
@@ -210,7 +213,7 @@ def indicators(
         str | None, typer.Option("--end-mm", help="End target of the left handle, 'x,y'.")
     ] = None,
     radius_mm: Annotated[float, typer.Option("--radius-mm", help="Target radius [mm].")] = 10.0,
-    as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+    as_json: JsonOpt = False,
 ) -> None:
     """Performance indicators of each round and side of a recording (Eq 12-14 and extras).
 
@@ -271,7 +274,7 @@ def desired(
     ] = None,
     fitts_a: Annotated[float, typer.Option("--fitts-a", help="Fitts' a [s].")] = 1.0,
     fitts_b: Annotated[float, typer.Option("--fitts-b", help="Fitts' b [s].")] = 1.0,
-    as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+    as_json: JsonOpt = False,
 ) -> None:
     """Desired indicators of a reach from Fitts' law and minimum jerk (Eq 15-19)."""
     from rehabarm.desired import desired_indicators
@@ -314,7 +317,7 @@ def simulate(
     ] = 66.0,
     seed: SeedOpt = 0,
     samples: SamplesOpt = 200_000,
-    as_json: Annotated[bool, typer.Option("--json", help="Print the timing as JSON.")] = False,
+    as_json: JsonOpt = False,
 ) -> None:
     """Run the virtual subject on the simulated robot at fixed k and eta; write the samples."""
     import time
@@ -397,7 +400,7 @@ def demo(
     out: Annotated[Path, typer.Option("--out", help="Output directory.")] = Path("out/demo"),
     seed: SeedOpt = 0,
     samples: SamplesOpt = 1_000_000,
-    as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+    as_json: JsonOpt = False,
 ) -> None:
     """The main job on the embedded defaults: the paper's two subjects' workspaces."""
     from rehabarm.demo import run_demo

@@ -14,15 +14,13 @@ import tomllib
 from collections.abc import Mapping
 from contextvars import ContextVar
 from pathlib import Path
-from typing import Annotated, Any, Self, TypeVar
+from typing import Annotated, Any, Self
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Strict, ValidationError
 
 from rehabarm.errors import ConfigError
 
-__all__ = ["ConfigModel", "Range", "Triple", "load_toml", "range_within", "within"]
-
-M = TypeVar("M", bound="ConfigModel")
+__all__ = ["ConfigModel", "Range", "Triple", "range_within", "within"]
 
 
 # Where the model being validated came from, and how deep in nested models validation is: the
@@ -75,11 +73,6 @@ class ConfigModel(BaseModel):
             return cls(**data)
         finally:
             _SOURCE.reset(token)
-
-
-def load_toml(cls: type[M], path: str | Path) -> M:
-    """Load the TOML file at `path` as configuration model `cls`."""
-    return cls.from_toml(path)
 
 
 def _fmt(x: float) -> str:

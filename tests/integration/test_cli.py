@@ -114,3 +114,10 @@ def test_demo_writes_figure_and_workspaces(tmp_path: Path) -> None:
         assert all(w["targets_inside"] for w in s["workspace"].values())
         assert (out / f"workspace_{s['height_mm']:.0f}mm.json").is_file()
     assert (out / "workspaces.png").stat().st_size > 10_000
+
+
+def test_help_keeps_the_units() -> None:
+    result = run("calibrate", "--help")
+    assert result.returncode == 0
+    assert "Range of the field d0 [mm]" in result.stdout
+    assert "Deviation threshold, Eq 11 [mm]" in result.stdout
