@@ -16,6 +16,8 @@ __all__ = [
     "InputError",
     "RehabarmError",
     "SafetyFaultError",
+    "SessionError",
+    "StoreError",
     "WorkspaceError",
 ]
 
@@ -82,3 +84,14 @@ class BoundaryError(RehabarmError, ValueError):
 
 class SafetyFaultError(RehabarmError, RuntimeError):
     """The safety supervisor faulted and the run stopped (the message gives time and cause)."""
+
+
+class StoreError(RehabarmError, RuntimeError):
+    """The session database cannot be used (unreachable, read-only, full, or a newer schema).
+
+    Raised before anything is written, so before the robot moves.
+    """
+
+
+class SessionError(RehabarmError, RuntimeError):
+    """A session could not run or was aborted (the message says why and in which round)."""
