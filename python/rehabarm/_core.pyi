@@ -5,7 +5,7 @@ from typing import Any, final
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["RepulsiveField", "__version__", "core_version", "emulate", "simulate"]
+__all__ = ["ControlLoop", "RepulsiveField", "__version__", "core_version", "emulate", "simulate"]
 
 __version__: str
 
@@ -80,3 +80,47 @@ def emulate(
     seed: int = 0,
     duration_s: float = 0.0,
 ) -> dict[str, int]: ...
+
+@final
+class ControlLoop:
+    """The loop thread of the core (see rehabarm.control.ControlLoop)."""
+
+    def __new__(
+        cls,
+        boundaries: tuple[NDArray[np.float64], NDArray[np.float64]],
+        references: list[list[float]],
+        walls: tuple[NDArray[np.float64], NDArray[np.float64]],
+        travel_m: list[list[list[float]]],
+        start_m: list[list[float]],
+        k: list[float],
+        eta: list[float],
+        *,
+        device: str = "sim",
+        udp_local: str = "127.0.0.1:0",
+        udp_peer: str = "127.0.0.1:9870",
+        schedule: list[Any] = ...,
+        fm_ue: list[float] = ...,
+        seed: int = 0,
+        mode: str = "realtime",
+        rate_hz: float = 1000.0,
+        mass_kg: float = 0.5,
+        d0_m: float = 0.1,
+        gain_nm: float = 1.0,
+        ramp_s: float = 0.1,
+        limits: list[float] | None = None,
+        coupling: list[float] = ...,
+        realtime_priority: bool = True,
+        lock_memory: bool = False,
+        telemetry_capacity: int = 65536,
+    ) -> ControlLoop: ...
+    def command(self, name: str) -> str: ...
+    def set_levels(self, handle: int, k: float, eta: float) -> str: ...
+    def set_coupling(self, leader: int | None) -> str: ...
+    def begin_round(self, round: int) -> str: ...
+    def heartbeat(self) -> None: ...
+    def advance(self, ticks: int) -> dict[str, NDArray[Any]]: ...
+    def drain(self, max_samples: int = 1000000) -> dict[str, NDArray[Any]]: ...
+    def faults(self) -> list[dict[str, Any]]: ...
+    @property
+    def finished(self) -> bool: ...
+    def close(self) -> dict[str, Any] | None: ...

@@ -12,6 +12,7 @@ from typing import Any
 
 __all__ = [
     "BoundaryError",
+    "CommandRefusedError",
     "ConfigError",
     "InputError",
     "RehabarmError",
@@ -80,6 +81,10 @@ class BoundaryError(RehabarmError, ValueError):
         super().__init__(message)
         self.kind = kind
         self.details = dict(details or {})
+
+
+class CommandRefusedError(RehabarmError, RuntimeError):
+    """The safety supervisor refused a command in its current state (the message says why)."""
 
 
 class SafetyFaultError(RehabarmError, RuntimeError):

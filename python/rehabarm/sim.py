@@ -27,7 +27,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.csv as pa_csv
 import shapely
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from shapely.geometry import Polygon
 from shapely.geometry.polygon import orient
 
@@ -39,7 +39,15 @@ from rehabarm.setup import Setup
 from rehabarm.subject import SIDES, Subject
 from rehabarm.workspace import Workspace, build_workspaces
 
-__all__ = ["CSV_COLUMNS", "SimResult", "simulate"]
+__all__ = [
+    "CSV_COLUMNS",
+    "REST",
+    "SimResult",
+    "core_bench",
+    "simulate",
+    "task_tuple",
+    "trace_path",
+]
 
 #: The columns of ``rehabarm simulate``'s CSV, in order.
 CSV_COLUMNS = (
@@ -100,17 +108,44 @@ class SimResult:
             pa_csv.write_csv(pa.concat_tables(tables), f, write_options=options)
 
 
-def _task_tuple(kind: str, points: NDArray[np.float64], value: float, start_s: float) -> tuple:
+def task_tuple(kind: str, points: ArrayLike, value: float, start_s: float) -> tuple:
+    """A task as the core takes it: ("reach", [from, to], duration_s, start_s), ("trace",
+    path, speed_m_s, start_s) or ("rest", [], 0, 0); points in metres, device frame."""
     return (kind, np.asarray(points, dtype=float).tolist(), float(value), float(start_s))
 
 
-def _trace_path(ws: Workspace, inset_m: float, clockwise: bool) -> NDArray[np.float64]:
+REST = ("rest", [], 0.0, 0.0)
+
+
+def trace_path(ws: Workspace, inset_m: float, clockwise: bool) -> NDArray[np.float64]:
+    """The closed path `inset_m` inside the workspace boundary, in the given direction as seen
+    from above, as points 10 mm apart (m)."""
     inner = ws.polygon.buffer(-inset_m, join_style="round")
     if inner.is_empty or inner.geom_type != "Polygon":
         raise InputError(f"trace_inset_mm {inset_m * 1e3:g}: no path that far inside the workspace")
     ring = orient(inner, sign=-1.0 if clockwise else 1.0).exterior
-    path = np.asarray(shapely.segmentize(ring, 0.01).coords)[:-1]
-    return path
+    return np.asarray(shapely.segmentize(ring, 0.01).coords)[:-1]
+
+
+def core_bench(
+    workspaces: Mapping[str, Workspace], setup: Setup, wall_margin_mm: float
+) -> dict[str, Any]:
+    """The bench as the core takes it (``boundaries``, ``references``, ``walls``,
+    ``travel_m``): each side's field boundary, its interior reference, the hard wall (the
+    boundary grown by `wall_margin_mm`) and the handle travel, device frame, metres."""
+    boundaries, references, walls = [], [], []
+    for side in SIDES:
+        boundary = np.ascontiguousarray(workspaces[side].boundary_m)
+        boundaries.append(boundary)
+        references.append(interior_reference(boundary).tolist())
+        wall = orient(Polygon(boundary).buffer(wall_margin_mm * 1e-3, join_style="mitre"))
+        walls.append(np.ascontiguousarray(np.asarray(wall.exterior.coords)[:-1]))
+    return {
+        "boundaries": (boundaries[0], boundaries[1]),
+        "references": references,
+        "walls": (walls[0], walls[1]),
+        "travel_m": [setup.travel_m(s).tolist() for s in SIDES],
+    }
 
 
 def simulate(
@@ -161,28 +196,21 @@ def simulate(
         if workspaces is not None
         else build_workspaces(subject, setup, samples=samples, seed=seed)
     )
-    boundaries, references, walls, start = [], [], [], []
+    start = []
     tasks: dict[str, list[tuple]] = {s: [] for s in SIDES}
     durations: list[float] = []
     for side in SIDES:
-        ws = spaces[side]
-        boundary = np.ascontiguousarray(ws.boundary_m)
-        boundaries.append(boundary)
-        ref = interior_reference(boundary)
-        references.append(ref.tolist())
-        wall = orient(Polygon(boundary).buffer(wall_margin_mm * 1e-3, join_style="mitre"))
-        walls.append(np.ascontiguousarray(np.asarray(wall.exterior.coords)[:-1]))
         a, b = (np.asarray(p) * 1e-3 for p in PAPER_TARGETS_MM[side])
         if task == "reach":
             first = a
             for r in range(rounds):
                 frm, to = (a, b) if r % 2 == 0 else (b, a)
-                tasks[side].append(_task_tuple("reach", np.array([frm, to]), duration_s, 0.0))
+                tasks[side].append(task_tuple("reach", np.array([frm, to]), duration_s, 0.0))
         else:
-            path = _trace_path(ws, trace_inset_mm * 1e-3, clockwise=(side == "right"))
+            path = trace_path(spaces[side], trace_inset_mm * 1e-3, clockwise=(side == "right"))
             first = path[0]
             for _ in range(rounds):
-                tasks[side].append(_task_tuple("trace", path, trace_speed_mm_s * 1e-3, 0.2))
+                tasks[side].append(task_tuple("trace", path, trace_speed_mm_s * 1e-3, 0.2))
         start.append([float(first[0]), float(first[1]), setup.plane_z_m])
     for r in range(rounds):
         if task == "reach":
@@ -190,11 +218,12 @@ def simulate(
         else:
             length = max(len(tasks[s][r][1]) for s in SIDES) * 0.01  # segments of 10 mm
             durations.append(0.2 + length / (trace_speed_mm_s * 1e-3) + rest_s)
+    bench = core_bench(spaces, setup, wall_margin_mm)
     out: dict[str, Any] = _core.simulate(
-        (boundaries[0], boundaries[1]),
-        references,
-        (walls[0], walls[1]),
-        [setup.travel_m(s).tolist() for s in SIDES],
+        bench["boundaries"],
+        bench["references"],
+        bench["walls"],
+        bench["travel_m"],
         start,
         tasks["left"],
         tasks["right"],

@@ -10,6 +10,7 @@
 //! session layer sets them between rounds.
 
 use crate::admittance::{step, AxisParams, AxisState, LevelMapping};
+use crate::coupling::{CouplingParams, MirrorCoupling};
 use crate::device::{Device, DeviceCommand, HandleCommand};
 use crate::error::CoreError;
 use crate::field::{repulsive, FieldParams};
@@ -58,6 +59,10 @@ pub struct TickSample {
     pub eta: [f64; HANDLES],
     /// The supervisor's output scale.
     pub output_scale: f64,
+    /// The mirror coupling's force on each handle, x-y [N] (zero on the leader and when off).
+    pub force_coupling_n: [[f64; 2]; HANDLES],
+    /// The supervisor's state.
+    pub state: SafetyState,
 }
 
 /// The controller: its configuration, the supervisor and the changing state.
@@ -68,6 +73,7 @@ pub struct Controller {
     axes: [[AxisState; 2]; HANDLES],
     k: [Ramp; HANDLES],
     eta: [Ramp; HANDLES],
+    coupling: MirrorCoupling,
     last: Option<DeviceSample>,
     last_time_s: f64,
     was_running: bool,
@@ -89,16 +95,33 @@ impl Controller {
         }
         let k = [Ramp::steady(config.k0[0]), Ramp::steady(config.k0[1])];
         let eta = [Ramp::steady(config.eta0[0]), Ramp::steady(config.eta0[1])];
+        let coupling = MirrorCoupling::new(CouplingParams::default(), config.ramp_s);
         Ok(Controller {
             config,
             supervisor,
             axes: [[AxisState::default(); 2]; HANDLES],
             k,
             eta,
+            coupling,
             last: None,
             last_time_s: f64::NAN,
             was_running: false,
         })
+    }
+
+    /// The same controller with other mirror-coupling parameters (off until
+    /// [`Controller::set_coupling`]).
+    pub fn with_coupling(mut self, params: CouplingParams) -> Self {
+        self.coupling = MirrorCoupling::new(params, self.config.ramp_s);
+        self
+    }
+
+    /// Couple the handles with `leader` leading (0 left, 1 right), or uncouple with None;
+    /// blended over the ramp time.
+    ///
+    /// Real-time safe. Refused while the other handle's coupling is still in force.
+    pub fn set_coupling(&mut self, leader: Option<usize>) -> Result<(), CoreError> {
+        self.coupling.set_leader(leader)
     }
 
     /// The supervisor (to arm, start, pause, resume, stop, reset, e-stop).
@@ -151,8 +174,16 @@ impl Controller {
             ..TickSample::default()
         };
         let mut command = DeviceCommand::hold(now_s);
+        out.state = verdict.state;
         if let Some(s) = self.last {
             out.sample = s;
+            let planar = |h: usize| {
+                let (p, v) = (s.handles[h].position_m, s.handles[h].velocity_m_s);
+                ([p[0], p[1]], [v[0], v[1]])
+            };
+            let coupled = self.coupling.forces(dt, [planar(0), planar(1)]);
+            out.force_coupling_n = coupled;
+            #[allow(clippy::needless_range_loop)] // h indexes six per-handle arrays
             for h in 0..HANDLES {
                 let k = self.k[h].advance(dt);
                 let eta = self.eta[h].advance(dt);
@@ -183,7 +214,7 @@ impl Controller {
                 let params = self.config.base.with_level(k, self.config.mapping);
                 let mut velocity = [0.0; 3]; // z is held: planar tasks
                 for axis in 0..2 {
-                    let force = handle.force_n[axis] + f_rep[axis];
+                    let force = handle.force_n[axis] + f_rep[axis] + coupled[h][axis];
                     let next =
                         params.and_then(|p| step(&p, self.axes[h][axis], force, dt.max(1e-6)));
                     // a step that cannot be taken holds the axis where it is

@@ -48,4 +48,12 @@ pub trait Device {
     ///
     /// Real-time safe: must not block, allocate or panic.
     fn write(&mut self, command: &DeviceCommand) -> Result<(), CoreError>;
+
+    /// The session layer starts round `round` at `now_s` (the simulator gives its virtual
+    /// subject that round's tasks; a real robot ignores it: the person follows the screen).
+    ///
+    /// Real-time safe: must not block, allocate or panic.
+    fn begin_round(&mut self, round: u32, now_s: f64) {
+        let _ = (round, now_s);
+    }
 }

@@ -9,6 +9,7 @@
 
 pub mod admittance;
 pub mod controller;
+pub mod coupling;
 pub mod device;
 pub mod error;
 pub mod field;
@@ -20,12 +21,13 @@ pub mod udp;
 
 pub use admittance::{AxisParams, AxisState, LevelMapping};
 pub use controller::{Controller, ControllerConfig, TickSample};
+pub use coupling::{coupling_force, mirror, CouplingParams, MirrorCoupling};
 pub use device::{Device, DeviceCommand, HandleCommand};
 pub use error::CoreError;
 pub use field::{repulsive, FieldParams, FieldSample};
 pub use geometry::{Boundary, Obstacle, Point2, Polygon};
 pub use ramp::Ramp;
-pub use runtime::{spawn, LoopCommand, LoopConfig, LoopHandle, LoopReport, PeriodStats};
+pub use runtime::{spawn, LoopCommand, LoopConfig, LoopHandle, LoopReply, LoopReport, PeriodStats};
 pub use safety::{
     DeviceSample, FaultCause, FaultEvent, HandleSample, SafetyLimits, SafetyState, Supervisor,
     Verdict,

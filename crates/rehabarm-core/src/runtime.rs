@@ -1,12 +1,25 @@
 //! The loop thread: the controller ticked at a fixed rate, lock-free rings to the session layer.
 //!
-//! `spawn` moves a [`Controller`] and a [`Device`] into a thread that ticks at `rate_hz` with
-//! absolute deadlines (sleep until shortly before the deadline, then spin), or back to back in
-//! the as-fast-as-possible mode for simulation (the loop's clock then advances by the nominal
-//! period each tick). It asks the OS for real-time (FIFO) priority and reports whether it got
-//! it. The session layer talks to it through two single-producer single-consumer rings
-//! (`rtrb`): commands in, telemetry out; and faults out on a third. The tick itself never
-//! allocates, blocks or panics; a full telemetry ring drops samples and counts them.
+//! `spawn` moves a [`Controller`] and a [`Device`] into a thread that ticks in one of three
+//! modes:
+//!
+//! * **real time** (the default): at `rate_hz` on absolute deadlines of the monotonic clock
+//!   (`clock_nanosleep` with `TIMER_ABSTIME` until `spin_s` before the deadline, then a spin),
+//!   with FIFO priority where the OS grants it (the report says whether it did); an overrun
+//!   moves the next deadline instead of catching up in a burst;
+//! * **free** (`as_fast_as_possible`): back to back, the loop's clock advancing by the nominal
+//!   period each tick (simulation);
+//! * **stepped** (`as_fast_as_possible` and `stepped`): as fast as possible, but only as many
+//!   ticks as the session layer has granted ([`LoopCommand::Grant`]); in between, the thread
+//!   parks. A grant stands for the session layer's heartbeat, and a full telemetry ring makes
+//!   the loop wait instead of dropping: a simulated session is deterministic and in step with
+//!   its rounds.
+//!
+//! The session layer talks to it through single-producer single-consumer rings (`rtrb`):
+//! commands in, telemetry out, faults out, and one answer per answered command
+//! ([`LoopCommand::answered`]) out. The tick itself never allocates, blocks or panics; in real
+//! time a full telemetry ring drops samples and counts them. When the loop ends it writes the
+//! safe command (hold) to the device.
 
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -14,9 +27,9 @@ use std::time::{Duration, Instant};
 use rtrb::{Consumer, Producer, RingBuffer};
 
 use crate::controller::{Controller, TickSample};
-use crate::device::Device;
+use crate::device::{Device, DeviceCommand};
 use crate::error::CoreError;
-use crate::safety::FaultEvent;
+use crate::safety::{FaultEvent, SafetyState};
 
 /// What the session layer can ask of the loop.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -46,9 +59,38 @@ pub enum LoopCommand {
         /// eta [1/m^2].
         eta: f64,
     },
+    /// Mirror-couple the handles with this one leading (0 left, 1 right), or uncouple (None).
+    SetCoupling {
+        /// The leading handle.
+        leader: Option<usize>,
+    },
+    /// Round `round` starts now (the device is told: [`Device::begin_round`]).
+    BeginRound {
+        /// Its index in the session.
+        round: u32,
+    },
+    /// Stepped mode: run this many more ticks.
+    Grant {
+        /// Ticks.
+        ticks: u64,
+    },
     /// End the loop.
     Shutdown,
 }
+
+impl LoopCommand {
+    /// Whether the loop answers this command on the reply ring (all but Heartbeat, Grant and
+    /// Shutdown).
+    pub fn answered(&self) -> bool {
+        !matches!(
+            self,
+            LoopCommand::Heartbeat | LoopCommand::Grant { .. } | LoopCommand::Shutdown
+        )
+    }
+}
+
+/// The loop's answer to an answered command: the supervisor's state after it, or why not.
+pub type LoopReply = Result<SafetyState, CoreError>;
 
 /// How the loop runs.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -59,8 +101,12 @@ pub struct LoopConfig {
     pub spin_s: f64,
     /// Tick back to back, the clock advancing by the period each tick (simulation).
     pub as_fast_as_possible: bool,
+    /// With `as_fast_as_possible`: only as many ticks as granted (module docs).
+    pub stepped: bool,
     /// Ask the OS for real-time (FIFO) priority.
     pub realtime_priority: bool,
+    /// Lock the process's memory (mlockall) so that no page fault delays a tick.
+    pub lock_memory: bool,
     /// Stop after this many ticks (0: run until Shutdown).
     pub max_ticks: u64,
     /// Capacity of the telemetry ring (samples).
@@ -73,7 +119,9 @@ impl Default for LoopConfig {
             rate_hz: 1000.0,
             spin_s: 100e-6,
             as_fast_as_possible: false,
+            stepped: false,
             realtime_priority: true,
+            lock_memory: false,
             max_ticks: 0,
             telemetry_capacity: 1 << 16,
         }
@@ -164,8 +212,12 @@ pub struct LoopReport {
     pub dropped: u64,
     /// Tick periods (real-time mode) or tick durations (as fast as possible).
     pub periods: PeriodStats,
+    /// Real time: how late each wake-up from the sleep came (cyclictest's measure).
+    pub lateness: PeriodStats,
     /// Whether the OS granted real-time priority (and why not, if not).
     pub realtime: Result<(), String>,
+    /// Whether the memory was locked (and why not, if not or not asked for).
+    pub memory_locked: Result<(), String>,
     /// The last command the supervisor refused, if any.
     pub refused: Option<CoreError>,
 }
@@ -178,7 +230,10 @@ pub struct LoopHandle {
     pub telemetry: Consumer<TickSample>,
     /// Faults raised by the supervisor.
     pub faults: Consumer<FaultEvent>,
-    join: JoinHandle<LoopReport>,
+    /// One answer per answered command, in order.
+    pub replies: Consumer<LoopReply>,
+    /// The loop thread; its result is the report.
+    pub join: JoinHandle<LoopReport>,
 }
 
 impl LoopHandle {
@@ -190,6 +245,11 @@ impl LoopHandle {
     /// Whether the loop has ended.
     pub fn finished(&self) -> bool {
         self.join.is_finished()
+    }
+
+    /// Wake a parked (stepped) loop to look at its commands now.
+    pub fn wake(&self) {
+        self.join.thread().unpark();
     }
 }
 
@@ -211,8 +271,71 @@ fn realtime_priority() -> Result<(), String> {
     }
 }
 
-fn apply(
+fn lock_memory() -> Result<(), String> {
+    #[cfg(unix)]
+    {
+        use nix::sys::mman::{mlockall, MlockAllFlags};
+        mlockall(MlockAllFlags::MCL_CURRENT | MlockAllFlags::MCL_FUTURE).map_err(|e| e.to_string())
+    }
+    #[cfg(not(unix))]
+    {
+        Err("memory locking is only asked for on Unix".to_string())
+    }
+}
+
+/// The monotonic clock in nanoseconds, and sleeping until an absolute time on it.
+mod clock {
+    #[cfg(unix)]
+    use nix::{
+        errno::Errno,
+        sys::time::TimeSpec,
+        time::{clock_gettime, clock_nanosleep, ClockId, ClockNanosleepFlags},
+    };
+
+    /// Now [ns]. Real-time safe (a vDSO call).
+    #[cfg(unix)]
+    pub fn now_ns() -> i64 {
+        clock_gettime(ClockId::CLOCK_MONOTONIC)
+            .map(|t| t.tv_sec() * 1_000_000_000 + t.tv_nsec())
+            .unwrap_or(0)
+    }
+
+    /// Sleep until `ns` on the monotonic clock (absolute, so no drift accumulates).
+    #[cfg(unix)]
+    pub fn sleep_until_ns(ns: i64) {
+        let at = TimeSpec::new(ns / 1_000_000_000, ns % 1_000_000_000);
+        while let Err(Errno::EINTR) = clock_nanosleep(
+            ClockId::CLOCK_MONOTONIC,
+            ClockNanosleepFlags::TIMER_ABSTIME,
+            &at,
+        ) {}
+    }
+
+    #[cfg(not(unix))]
+    static EPOCH: std::sync::OnceLock<std::time::Instant> = std::sync::OnceLock::new();
+
+    /// Now [ns].
+    #[cfg(not(unix))]
+    pub fn now_ns() -> i64 {
+        EPOCH
+            .get_or_init(std::time::Instant::now)
+            .elapsed()
+            .as_nanos() as i64
+    }
+
+    /// Sleep until `ns` (relative sleep: drift is corrected by the next deadline).
+    #[cfg(not(unix))]
+    pub fn sleep_until_ns(ns: i64) {
+        let rest = ns - now_ns();
+        if rest > 0 {
+            std::thread::sleep(std::time::Duration::from_nanos(rest as u64));
+        }
+    }
+}
+
+fn apply<D: Device>(
     controller: &mut Controller,
+    device: &mut D,
     command: LoopCommand,
     now_s: f64,
 ) -> Result<Option<FaultEvent>, CoreError> {
@@ -232,7 +355,60 @@ fn apply(
         LoopCommand::SetLevels { handle, k, eta } => {
             controller.set_levels(handle, k, eta).map(|_| None)
         }
-        LoopCommand::Shutdown => Ok(None),
+        LoopCommand::SetCoupling { leader } => controller.set_coupling(leader).map(|_| None),
+        LoopCommand::BeginRound { round } => {
+            device.begin_round(round, now_s);
+            Ok(None)
+        }
+        LoopCommand::Grant { .. } | LoopCommand::Shutdown => Ok(None),
+    }
+}
+
+/// The loop thread's ends of the rings and what it counts.
+struct Rings {
+    inbox: Consumer<LoopCommand>,
+    outbox: Producer<TickSample>,
+    fault_out: Producer<FaultEvent>,
+    reply_out: Producer<LoopReply>,
+    granted: u64,
+    refused: Option<CoreError>,
+}
+
+impl Rings {
+    /// Act on every waiting command; true when one was Shutdown.
+    ///
+    /// Real-time safe.
+    fn drain<D: Device>(
+        &mut self,
+        controller: &mut Controller,
+        device: &mut D,
+        now_s: f64,
+    ) -> bool {
+        let mut shutdown = false;
+        while let Ok(command) = self.inbox.pop() {
+            match command {
+                LoopCommand::Shutdown => shutdown = true,
+                LoopCommand::Grant { ticks } => self.granted = self.granted.saturating_add(ticks),
+                _ => {
+                    let result = apply(controller, device, command, now_s);
+                    let reply = match result {
+                        Ok(Some(event)) => {
+                            let _ = self.fault_out.push(event);
+                            Ok(controller.supervisor().state())
+                        }
+                        Ok(None) => Ok(controller.supervisor().state()),
+                        Err(e) => {
+                            self.refused = Some(e);
+                            Err(e)
+                        }
+                    };
+                    if command.answered() {
+                        let _ = self.reply_out.push(reply);
+                    }
+                }
+            }
+        }
+        shutdown
     }
 }
 
@@ -249,9 +425,25 @@ pub fn spawn<D: Device + Send + 'static>(
             expected: "0 < rate_hz <= 100000 [Hz]",
         });
     }
-    let (commands, mut inbox) = RingBuffer::<LoopCommand>::new(1024);
-    let (mut outbox, telemetry) = RingBuffer::<TickSample>::new(config.telemetry_capacity.max(16));
-    let (mut fault_out, faults) = RingBuffer::<FaultEvent>::new(256);
+    if config.stepped && !config.as_fast_as_possible {
+        return Err(CoreError::InvalidParameter {
+            name: "stepped",
+            value: 1.0,
+            expected: "stepped only with as_fast_as_possible",
+        });
+    }
+    let (commands, inbox) = RingBuffer::<LoopCommand>::new(1024);
+    let (outbox, telemetry) = RingBuffer::<TickSample>::new(config.telemetry_capacity.max(16));
+    let (fault_out, faults) = RingBuffer::<FaultEvent>::new(256);
+    let (reply_out, replies) = RingBuffer::<LoopReply>::new(1024);
+    let mut rings = Rings {
+        inbox,
+        outbox,
+        fault_out,
+        reply_out,
+        granted: 0,
+        refused: None,
+    };
     let join = std::thread::Builder::new()
         .name("rehabarm-loop".into())
         .spawn(move || {
@@ -260,43 +452,62 @@ pub fn spawn<D: Device + Send + 'static>(
             } else {
                 Err("not asked for".to_string())
             };
-            let period = Duration::from_secs_f64(1.0 / config.rate_hz);
-            let spin = Duration::from_secs_f64(config.spin_s.max(0.0));
-            let mut stats = PeriodStats::new(period.as_secs_f64());
-            let start = Instant::now();
-            let mut deadline = start;
-            let mut last_tick = start;
+            let memory_locked = if config.lock_memory {
+                lock_memory()
+            } else {
+                Err("not asked for".to_string())
+            };
+            let nominal_s = 1.0 / config.rate_hz;
+            let period_ns = (1e9 / config.rate_hz).round() as i64;
+            let spin_ns = (config.spin_s.max(0.0) * 1e9) as i64;
+            let mut stats = PeriodStats::new(nominal_s);
+            let mut lateness = PeriodStats::new(nominal_s);
+            let start_ns = clock::now_ns();
+            let mut deadline_ns = start_ns;
+            let mut last_began_ns: Option<i64> = None;
             let mut ticks = 0u64;
             let mut dropped = 0u64;
-            let mut refused = None;
+            let mut now_s = 0.0;
             loop {
-                let now_s = if config.as_fast_as_possible {
-                    ticks as f64 * period.as_secs_f64()
+                if config.stepped && rings.granted == 0 {
+                    if rings.drain(&mut controller, &mut device, now_s) {
+                        break;
+                    }
+                    if rings.granted == 0 {
+                        std::thread::park_timeout(Duration::from_millis(5));
+                        continue;
+                    }
+                }
+                let began_ns = clock::now_ns();
+                now_s = if config.as_fast_as_possible {
+                    ticks as f64 * nominal_s
                 } else {
-                    start.elapsed().as_secs_f64()
+                    (began_ns - start_ns) as f64 * 1e-9
                 };
+                if config.stepped {
+                    controller.supervisor().heartbeat(now_s); // a grant stands for it
+                    rings.granted -= 1;
+                }
                 let began = Instant::now();
                 let (sample, fault) = controller.tick(&mut device, now_s);
-                if outbox.push(sample).is_err() {
+                if config.stepped {
+                    let mut pending = sample;
+                    while let Err(rtrb::PushError::Full(back)) = rings.outbox.push(pending) {
+                        if matches!(rings.inbox.peek(), Ok(LoopCommand::Shutdown)) {
+                            dropped += 1;
+                            break;
+                        }
+                        pending = back;
+                        std::thread::park_timeout(Duration::from_micros(100));
+                    }
+                } else if rings.outbox.push(sample).is_err() {
                     dropped += 1;
                 }
                 if let Some(event) = fault {
-                    let _ = fault_out.push(event);
+                    let _ = rings.fault_out.push(event);
                 }
                 // commands act after the tick, on the next one (an arm needs a sample first)
-                let mut shutdown = false;
-                while let Ok(command) = inbox.pop() {
-                    match command {
-                        LoopCommand::Shutdown => shutdown = true,
-                        _ => match apply(&mut controller, command, now_s) {
-                            Ok(Some(event)) => {
-                                let _ = fault_out.push(event);
-                            }
-                            Ok(None) => {}
-                            Err(e) => refused = Some(e),
-                        },
-                    }
-                }
+                let shutdown = rings.drain(&mut controller, &mut device, now_s);
                 ticks += 1;
                 if shutdown {
                     break;
@@ -304,33 +515,39 @@ pub fn spawn<D: Device + Send + 'static>(
                 if config.as_fast_as_possible {
                     stats.record(began.elapsed().as_secs_f64());
                 } else {
-                    let tick_time = Instant::now();
-                    if ticks > 1 {
-                        stats.record((began - last_tick).as_secs_f64());
+                    if let Some(previous) = last_began_ns {
+                        stats.record((began_ns - previous) as f64 * 1e-9);
                     }
-                    last_tick = began;
-                    deadline += period;
-                    if let Some(rest) = deadline.checked_duration_since(tick_time) {
-                        if rest > spin {
-                            std::thread::sleep(rest - spin);
+                    last_began_ns = Some(began_ns);
+                    deadline_ns += period_ns;
+                    let now = clock::now_ns();
+                    if deadline_ns > now {
+                        let wake_ns = deadline_ns - spin_ns;
+                        if wake_ns > now {
+                            clock::sleep_until_ns(wake_ns);
+                            lateness.record((clock::now_ns() - wake_ns).max(0) as f64 * 1e-9);
                         }
-                        while Instant::now() < deadline {
+                        while clock::now_ns() < deadline_ns {
                             std::hint::spin_loop();
                         }
                     } else {
-                        deadline = tick_time; // overrun: do not try to catch up in a burst
+                        deadline_ns = now; // overrun: do not try to catch up in a burst
                     }
                 }
                 if config.max_ticks > 0 && ticks >= config.max_ticks {
                     break;
                 }
             }
+            // whatever ended the loop, the device is left holding
+            let _ = device.write(&DeviceCommand::hold(now_s));
             LoopReport {
                 ticks,
                 dropped,
                 periods: stats,
+                lateness,
                 realtime,
-                refused,
+                memory_locked,
+                refused: rings.refused,
             }
         })
         .map_err(|_| CoreError::InvalidParameter {
@@ -342,6 +559,7 @@ pub fn spawn<D: Device + Send + 'static>(
         commands,
         telemetry,
         faults,
+        replies,
         join,
     })
 }

@@ -43,9 +43,10 @@ pub struct DeviceSample {
 }
 
 /// Supervisor states.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum SafetyState {
     /// Nothing runs; no output.
+    #[default]
     Idle,
     /// Checks run; no output yet.
     Ready,

@@ -9,6 +9,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use rehabarm_core::{repulsive, CoreError, FieldParams, Polygon};
 
+mod control;
 mod sim;
 
 /// A field of an error, as Python will see it.
@@ -292,6 +293,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", rehabarm_core::VERSION)?;
     m.add_function(wrap_pyfunction!(core_version, m)?)?;
     m.add_class::<RepulsiveField>()?;
+    m.add_class::<control::ControlLoop>()?;
     m.add_function(wrap_pyfunction!(sim::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(sim::emulate, m)?)?;
     Ok(())

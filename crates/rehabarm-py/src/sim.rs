@@ -14,9 +14,9 @@ use crate::{core_error, raise};
 
 /// A task as Python describes it: ("reach", [from, to], duration_s, start_s), ("trace", path,
 /// speed_m_s, start_s) or ("rest", [], 0, 0).
-type TaskSpec = (String, Vec<[f64; 2]>, f64, f64);
+pub(crate) type TaskSpec = (String, Vec<[f64; 2]>, f64, f64);
 
-fn task(py: Python<'_>, spec: &TaskSpec) -> PyResult<Task> {
+pub(crate) fn task(py: Python<'_>, spec: &TaskSpec) -> PyResult<Task> {
     let (kind, points, value, start_s) = spec;
     match kind.as_str() {
         "rest" => Ok(Task::Rest),
@@ -44,6 +44,90 @@ fn polygon(
     let a = array.as_array();
     let v: Vec<[f64; 2]> = a.rows().into_iter().map(|r| [r[0], r[1]]).collect();
     Polygon::new(&v, reference).map_err(|e| core_error(py, e, ""))
+}
+
+/// The bench as Python describes it: each handle's field boundary and hard wall (device frame
+/// x-y, m), travel and start; validated once, shared by `simulate` and `ControlLoop`.
+pub(crate) struct Bench {
+    fields: [Polygon; 2],
+    walls: [Polygon; 2],
+    travel_m: [[[f64; 2]; 3]; 2],
+}
+
+/// The controller's settings that are not geometry.
+pub(crate) struct LoopSettings {
+    pub mass_kg: f64,
+    pub d0_m: f64,
+    pub gain_nm: f64,
+    pub ramp_s: f64,
+    /// max_force_n, max_speed_m_s, sensor_range_n, max_sample_age_s, device_timeout_s,
+    /// session_timeout_s, small_force_n (docs/safety.md); None: the defaults.
+    pub limits: Option<[f64; 7]>,
+}
+
+impl Bench {
+    pub(crate) fn new(
+        py: Python<'_>,
+        boundaries: (PyReadonlyArray2<'_, f64>, PyReadonlyArray2<'_, f64>),
+        references: [[f64; 2]; 2],
+        walls: (PyReadonlyArray2<'_, f64>, PyReadonlyArray2<'_, f64>),
+        travel_m: [[[f64; 2]; 3]; 2],
+    ) -> PyResult<Self> {
+        Ok(Bench {
+            fields: [
+                polygon(py, &boundaries.0, references[0])?,
+                polygon(py, &boundaries.1, references[1])?,
+            ],
+            walls: [
+                polygon(py, &walls.0, references[0])?,
+                polygon(py, &walls.1, references[1])?,
+            ],
+            travel_m,
+        })
+    }
+
+    /// The controller (velocity admittance, Eq 27-29) and its supervisor on this bench.
+    pub(crate) fn controller(
+        &self,
+        s: &LoopSettings,
+        k: [f64; 2],
+        eta: [f64; 2],
+    ) -> Result<Controller, CoreError> {
+        let [max_force_n, max_speed_m_s, sensor_range_n, max_sample_age_s, device_timeout_s, session_timeout_s, small_force_n] =
+            s.limits
+                .unwrap_or([80.0, 1.0, 200.0, 0.005, 0.02, 1.0, 3.0]);
+        let safety = SafetyLimits {
+            max_force_n,
+            max_speed_m_s,
+            sensor_range_n,
+            max_sample_age_s,
+            device_timeout_s,
+            session_timeout_s,
+            small_force_n,
+            ramp_s: 0.1,
+            walls: [Some(self.walls[0].clone()), Some(self.walls[1].clone())],
+            travel_m: self.travel_m,
+        };
+        let config = ControllerConfig {
+            boundaries: self.fields.clone(),
+            base: AxisParams::new(s.mass_kg, 1.0, 0.0, 0.0)?,
+            mapping: LevelMapping::Compliance,
+            d0_m: s.d0_m,
+            gain_nm: s.gain_nm,
+            ramp_s: s.ramp_s,
+            k0: k,
+            eta0: eta,
+        };
+        Controller::new(config, Supervisor::new(safety)?)
+    }
+}
+
+/// The two sides of a virtual subject with Fugl-Meyer scores `fm_ue`, seeded.
+pub(crate) fn subjects(fm_ue: [f64; 2], seed: u64) -> [VirtualSubject; 2] {
+    [
+        VirtualSubject::new(SubjectParams::impaired(fm_ue[0]), seed.wrapping_mul(2)),
+        VirtualSubject::new(SubjectParams::impaired(fm_ue[1]), seed.wrapping_mul(2) + 1),
+    ]
 }
 
 /// Run rounds of the virtual subject on the simulated robot under the controller.
@@ -82,28 +166,7 @@ pub fn simulate<'py>(
             &[],
         ));
     }
-    let fields = [
-        polygon(py, &boundaries.0, references[0])?,
-        polygon(py, &boundaries.1, references[1])?,
-    ];
-    let hard = [
-        polygon(py, &walls.0, references[0])?,
-        polygon(py, &walls.1, references[1])?,
-    ];
-    let [max_force_n, max_speed_m_s, sensor_range_n, max_sample_age_s, device_timeout_s, session_timeout_s, small_force_n] =
-        limits.unwrap_or([80.0, 1.0, 200.0, 0.005, 0.02, 1.0, 3.0]);
-    let safety = SafetyLimits {
-        max_force_n,
-        max_speed_m_s,
-        sensor_range_n,
-        max_sample_age_s,
-        device_timeout_s,
-        session_timeout_s,
-        small_force_n,
-        ramp_s: 0.1,
-        walls: [Some(hard[0].clone()), Some(hard[1].clone())],
-        travel_m,
-    };
+    let bench = Bench::new(py, boundaries, references, walls, travel_m)?;
     let rounds = durations_s
         .iter()
         .zip(left.iter().zip(&right))
@@ -116,22 +179,16 @@ pub fn simulate<'py>(
         })
         .collect::<PyResult<Vec<_>>>()?;
     let setup = || -> Result<(Controller, SimDevice), CoreError> {
-        let config = ControllerConfig {
-            boundaries: fields,
-            base: AxisParams::new(mass_kg, 1.0, 0.0, 0.0)?,
-            mapping: LevelMapping::Compliance,
+        let settings = LoopSettings {
+            mass_kg,
             d0_m,
             gain_nm,
             ramp_s,
-            k0: k,
-            eta0: eta,
+            limits,
         };
-        let subjects = [
-            VirtualSubject::new(SubjectParams::impaired(fm_ue[0]), seed.wrapping_mul(2)),
-            VirtualSubject::new(SubjectParams::impaired(fm_ue[1]), seed.wrapping_mul(2) + 1),
-        ];
-        let device = SimDevice::new(subjects, start_m, travel_m, 0.002)?;
-        Ok((Controller::new(config, Supervisor::new(safety)?)?, device))
+        let controller = bench.controller(&settings, k, eta)?;
+        let device = SimDevice::new(subjects(fm_ue, seed), start_m, travel_m, 0.002)?;
+        Ok((controller, device))
     };
     let (mut controller, mut device) = setup().map_err(|e| core_error(py, e, ""))?;
     let total: f64 = rounds.iter().map(|r| r.duration_s).sum();

@@ -7,7 +7,7 @@
 
 use rehabarm_core::{CoreError, Device, DeviceCommand, DeviceSample, HandleSample};
 
-use crate::subject::VirtualSubject;
+use crate::subject::{Task, VirtualSubject};
 
 /// The simulated robot and subject.
 #[derive(Debug, Clone)]
@@ -20,6 +20,16 @@ pub struct SimDevice {
     lag_s: f64,
     time_s: f64,
     estop: bool,
+    schedule: Vec<[Task; 2]>,
+    current: Option<(usize, f64)>,
+}
+
+/// `task` with its start moved by `by_s`. Real-time safe: changes a number in place.
+fn shift(task: &mut Task, by_s: f64) {
+    match task {
+        Task::Rest => {}
+        Task::Reach { start_s, .. } | Task::Trace { start_s, .. } => *start_s += by_s,
+    }
 }
 
 impl SimDevice {
@@ -46,7 +56,29 @@ impl SimDevice {
             lag_s,
             time_s: 0.0,
             estop: false,
+            schedule: Vec::new(),
+            current: None,
         })
+    }
+
+    /// The same device with each round's tasks (left, right) given in advance, their times
+    /// relative to the round's start: [`Device::begin_round`] then swaps them in without
+    /// allocating (the rounds' paths are made room for here).
+    pub fn with_schedule(mut self, schedule: Vec<[Task; 2]>) -> Self {
+        let longest = schedule
+            .iter()
+            .flatten()
+            .map(|t| match t {
+                Task::Trace { path, .. } => path.len(),
+                _ => 0,
+            })
+            .max()
+            .unwrap_or(0);
+        for subject in &mut self.subjects {
+            subject.reserve_path(longest);
+        }
+        self.schedule = schedule;
+        self
     }
 
     /// The subject at a handle (0 left, 1 right), to give it tasks between rounds.
@@ -116,5 +148,27 @@ impl Device for SimDevice {
     fn write(&mut self, command: &DeviceCommand) -> Result<(), CoreError> {
         self.command = *command;
         Ok(())
+    }
+
+    /// Give both subjects round `round`'s tasks from the schedule, starting at `now_s` (the
+    /// previous round's tasks go back to their place, so a round can be run again); a round
+    /// past the schedule leaves them at rest.
+    fn begin_round(&mut self, round: u32, now_s: f64) {
+        if let Some((previous, offset)) = self.current.take() {
+            for h in 0..2 {
+                let mut old = self.subjects[h].replace_task(Task::Rest);
+                shift(&mut old, -offset);
+                self.schedule[previous][h] = old; // the slot held a Rest: nothing is freed
+            }
+        }
+        let r = round as usize;
+        if r < self.schedule.len() {
+            for h in 0..2 {
+                let mut task = std::mem::replace(&mut self.schedule[r][h], Task::Rest);
+                shift(&mut task, now_s);
+                let _rest = self.subjects[h].replace_task(task);
+            }
+            self.current = Some((r, now_s));
+        }
     }
 }

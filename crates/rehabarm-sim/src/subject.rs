@@ -210,6 +210,19 @@ impl VirtualSubject {
         self.task = task;
     }
 
+    /// Make room for paths of up to `points` points, so that later tasks never allocate.
+    pub fn reserve_path(&mut self, points: usize) {
+        self.cumulative.reserve(points + 1);
+    }
+
+    /// Give the subject `task` and hand back the one it had (so that the caller, not the
+    /// tick, frees it). Real-time safe once [`VirtualSubject::reserve_path`] made room.
+    pub fn replace_task(&mut self, task: Task) -> Task {
+        let old = std::mem::replace(&mut self.task, Task::Rest);
+        self.set_task(task);
+        old
+    }
+
     /// The task.
     pub fn task(&self) -> &Task {
         &self.task

@@ -1,0 +1,507 @@
+//! `rehabarm._core.ControlLoop`: the loop thread of the core under Python's control.
+//!
+//! The command side (commands in, answers out) and the telemetry side (samples and faults out)
+//! sit behind separate locks, so an e-stop never waits behind a telemetry poll. Every wait (an
+//! answer, a grant's samples, the thread's end) releases the GIL.
+
+use std::net::SocketAddr;
+use std::sync::Mutex;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use numpy::ndarray::Array1;
+use numpy::{IntoPyArray, PyReadonlyArray2};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+use rehabarm_core::{
+    spawn, CoreError, CouplingParams, FaultCause, FaultEvent, LoopCommand, LoopConfig, LoopReply,
+    LoopReport, PeriodStats, TickSample, UdpDevice,
+};
+use rehabarm_sim::{SimDevice, Task};
+use rtrb::{Consumer, Producer};
+
+use crate::sim::{subjects, task, Bench, LoopSettings, TaskSpec};
+use crate::{core_error, raise};
+
+const SIDES: [&str; 2] = ["left", "right"];
+const ANSWER_TIMEOUT: Duration = Duration::from_secs(5);
+
+struct CommandSide {
+    commands: Producer<LoopCommand>,
+    replies: Consumer<LoopReply>,
+}
+
+struct TelemetrySide {
+    telemetry: Consumer<TickSample>,
+    faults: Consumer<FaultEvent>,
+}
+
+/// The loop thread of the core, running a controller on a simulated or a UDP robot.
+#[pyclass(module = "rehabarm._core", frozen)]
+pub struct ControlLoop {
+    command: Mutex<CommandSide>,
+    telemetry: Mutex<TelemetrySide>,
+    join: Mutex<Option<JoinHandle<LoopReport>>>,
+    thread: std::thread::Thread,
+    stepped: bool,
+}
+
+fn input_error(py: Python<'_>, message: String) -> PyErr {
+    raise(py, "InputError", message, "", &[])
+}
+
+fn loop_error(py: Python<'_>, message: &str) -> PyErr {
+    raise(py, "RehabarmError", message.to_string(), "", &[])
+}
+
+#[pymethods]
+impl ControlLoop {
+    /// Start the loop (see rehabarm.control.ControlLoop for the arguments).
+    #[new]
+    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (boundaries, references, walls, travel_m, start_m, k, eta, *,
+                        device="sim", udp_local="127.0.0.1:0", udp_peer="127.0.0.1:9870",
+                        schedule=Vec::new(), fm_ue=[66.0, 66.0], seed=0, mode="realtime",
+                        rate_hz=1000.0, mass_kg=0.5, d0_m=0.1, gain_nm=1.0, ramp_s=0.1,
+                        limits=None, coupling=[200.0, 20.0, 15.0], realtime_priority=true,
+                        lock_memory=false, telemetry_capacity=65536))]
+    fn new(
+        py: Python<'_>,
+        boundaries: (PyReadonlyArray2<'_, f64>, PyReadonlyArray2<'_, f64>),
+        references: [[f64; 2]; 2],
+        walls: (PyReadonlyArray2<'_, f64>, PyReadonlyArray2<'_, f64>),
+        travel_m: [[[f64; 2]; 3]; 2],
+        start_m: [[f64; 3]; 2],
+        k: [f64; 2],
+        eta: [f64; 2],
+        device: &str,
+        udp_local: &str,
+        udp_peer: &str,
+        schedule: Vec<(TaskSpec, TaskSpec)>,
+        fm_ue: [f64; 2],
+        seed: u64,
+        mode: &str,
+        rate_hz: f64,
+        mass_kg: f64,
+        d0_m: f64,
+        gain_nm: f64,
+        ramp_s: f64,
+        limits: Option<[f64; 7]>,
+        coupling: [f64; 3],
+        realtime_priority: bool,
+        lock_memory: bool,
+        telemetry_capacity: usize,
+    ) -> PyResult<Self> {
+        let (as_fast_as_possible, stepped) = match mode {
+            "realtime" => (false, false),
+            "free" => (true, false),
+            "stepped" => (true, true),
+            _ => {
+                return Err(input_error(
+                    py,
+                    format!("mode {mode:?}: expected 'realtime', 'stepped' or 'free'"),
+                ))
+            }
+        };
+        let bench = Bench::new(py, boundaries, references, walls, travel_m)?;
+        let settings = LoopSettings {
+            mass_kg,
+            d0_m,
+            gain_nm,
+            ramp_s,
+            limits,
+        };
+        let params = CouplingParams::new(coupling[0], coupling[1], coupling[2])
+            .map_err(|e| core_error(py, e, "coupling"))?;
+        let controller = bench
+            .controller(&settings, k, eta)
+            .map_err(|e| core_error(py, e, ""))?
+            .with_coupling(params);
+        let config = LoopConfig {
+            rate_hz,
+            as_fast_as_possible,
+            stepped,
+            realtime_priority,
+            lock_memory,
+            telemetry_capacity,
+            ..LoopConfig::default()
+        };
+        let handle = match device {
+            "sim" => {
+                let rounds = schedule
+                    .iter()
+                    .map(|(l, r)| Ok([task(py, l)?, task(py, r)?]))
+                    .collect::<PyResult<Vec<[Task; 2]>>>()?;
+                let sim = SimDevice::new(subjects(fm_ue, seed), start_m, travel_m, 0.002)
+                    .map_err(|e| core_error(py, e, ""))?
+                    .with_schedule(rounds);
+                spawn(controller, sim, config)
+            }
+            "udp" => {
+                let parse = |name: &str, text: &str| {
+                    text.parse::<SocketAddr>().map_err(|_| {
+                        input_error(
+                            py,
+                            format!("{name} {text:?}: expected HOST:PORT (an IP address)"),
+                        )
+                    })
+                };
+                let local = parse("udp_local", udp_local)?;
+                let peer = parse("udp_peer", udp_peer)?;
+                let udp = UdpDevice::connect(local, peer)
+                    .map_err(|e| core_error(py, e, &format!("udp {local} -> {peer}")))?;
+                spawn(controller, udp, config)
+            }
+            _ => {
+                return Err(input_error(
+                    py,
+                    format!("device {device:?}: expected 'sim' or 'udp'"),
+                ))
+            }
+        }
+        .map_err(|e| core_error(py, e, ""))?;
+        let thread = handle.join.thread().clone();
+        Ok(ControlLoop {
+            command: Mutex::new(CommandSide {
+                commands: handle.commands,
+                replies: handle.replies,
+            }),
+            telemetry: Mutex::new(TelemetrySide {
+                telemetry: handle.telemetry,
+                faults: handle.faults,
+            }),
+            join: Mutex::new(Some(handle.join)),
+            thread,
+            stepped,
+        })
+    }
+
+    /// Send a supervisor command (arm, start, pause, resume, stop, reset, estop) and wait for
+    /// its answer: the state after it. A refusal raises with the supervisor's reason.
+    fn command(&self, py: Python<'_>, name: &str) -> PyResult<String> {
+        let command = match name {
+            "arm" => LoopCommand::Arm,
+            "start" => LoopCommand::Start,
+            "pause" => LoopCommand::Pause,
+            "resume" => LoopCommand::Resume,
+            "stop" => LoopCommand::Stop,
+            "reset" => LoopCommand::Reset,
+            "estop" => LoopCommand::EStop,
+            _ => {
+                return Err(input_error(
+                    py,
+                    format!(
+                        "command {name:?}: expected arm, start, pause, resume, stop, reset or estop"
+                    ),
+                ))
+            }
+        };
+        self.ask(py, command)
+    }
+
+    /// New k [(m/s)/N] and eta [1/m^2] for a handle (0 left, 1 right), ramped in.
+    fn set_levels(&self, py: Python<'_>, handle: usize, k: f64, eta: f64) -> PyResult<String> {
+        self.ask(py, LoopCommand::SetLevels { handle, k, eta })
+    }
+
+    /// Mirror-couple the handles with `leader` leading (0 left, 1 right), or uncouple (None).
+    #[pyo3(signature = (leader))]
+    fn set_coupling(&self, py: Python<'_>, leader: Option<usize>) -> PyResult<String> {
+        self.ask(py, LoopCommand::SetCoupling { leader })
+    }
+
+    /// Round `round` starts now: the simulated subject takes that round's scheduled tasks.
+    fn begin_round(&self, py: Python<'_>, round: u32) -> PyResult<String> {
+        self.ask(py, LoopCommand::BeginRound { round })
+    }
+
+    /// The session layer is alive (real time: at least every session timeout).
+    fn heartbeat(&self, py: Python<'_>) -> PyResult<()> {
+        self.send(py, LoopCommand::Heartbeat)
+    }
+
+    /// Stepped mode: run `ticks` more ticks and return their telemetry (columns of
+    /// rehabarm.records.SAMPLE_SCHEMA without round). Releases the GIL while it waits.
+    fn advance<'py>(&self, py: Python<'py>, ticks: u64) -> PyResult<Bound<'py, PyDict>> {
+        if !self.stepped {
+            return Err(input_error(py, "advance: only in mode 'stepped'".into()));
+        }
+        self.send(py, LoopCommand::Grant { ticks })?;
+        let wanted = ticks as usize;
+        let mut rows: Vec<TickSample> = Vec::with_capacity(wanted);
+        let locked = py.detach(|| {
+            let Ok(mut side) = self.telemetry.lock() else {
+                return false;
+            };
+            let mut idle = 0u32;
+            while rows.len() < wanted {
+                let mut got = false;
+                while let Ok(sample) = side.telemetry.pop() {
+                    rows.push(sample);
+                    got = true;
+                    if rows.len() == wanted {
+                        break;
+                    }
+                }
+                if got {
+                    idle = 0;
+                    continue;
+                }
+                if self.thread_ended() {
+                    break;
+                }
+                idle += 1;
+                if idle < 64 {
+                    std::thread::yield_now();
+                } else {
+                    std::thread::sleep(Duration::from_micros(50));
+                }
+            }
+            true
+        });
+        if !locked {
+            return Err(loop_error(py, "telemetry lock poisoned"));
+        }
+        columns(py, &rows)
+    }
+
+    /// Real time or free mode: the telemetry that has arrived (at most `max_samples`).
+    #[pyo3(signature = (max_samples=1_000_000))]
+    fn drain<'py>(&self, py: Python<'py>, max_samples: usize) -> PyResult<Bound<'py, PyDict>> {
+        let rows = py.detach(|| {
+            let mut side = self.telemetry.lock().ok()?;
+            let mut rows = Vec::with_capacity(side.telemetry.slots().min(max_samples));
+            while rows.len() < max_samples {
+                match side.telemetry.pop() {
+                    Ok(sample) => rows.push(sample),
+                    Err(_) => break,
+                }
+            }
+            Some(rows)
+        });
+        let rows = rows.ok_or_else(|| loop_error(py, "telemetry lock poisoned"))?;
+        columns(py, &rows)
+    }
+
+    /// The faults raised since the last call: dicts with time_s, cause and its values.
+    fn faults<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
+        let events = py.detach(|| {
+            let mut side = self.telemetry.lock().ok()?;
+            let mut events = Vec::new();
+            while let Ok(event) = side.faults.pop() {
+                events.push(event);
+            }
+            Some(events)
+        });
+        let events = events.ok_or_else(|| loop_error(py, "telemetry lock poisoned"))?;
+        let list = PyList::empty(py);
+        for event in &events {
+            list.append(fault_dict(py, event)?)?;
+        }
+        Ok(list)
+    }
+
+    /// Whether the loop thread has ended.
+    #[getter]
+    fn finished(&self) -> bool {
+        self.thread_ended()
+    }
+
+    /// End the loop (the device is left holding) and return its report; None if already closed.
+    fn close<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let Some(join) = self
+            .join
+            .lock()
+            .map_err(|_| loop_error(py, "join lock poisoned"))?
+            .take()
+        else {
+            return Ok(None);
+        };
+        let report = py.detach(|| {
+            if let Ok(mut side) = self.command.lock() {
+                let _ = side.commands.push(LoopCommand::Shutdown);
+            }
+            // a stepped loop waiting for room in the telemetry ring sees the shutdown first
+            while !join.is_finished() {
+                self.thread.unpark();
+                if let Ok(mut side) = self.telemetry.try_lock() {
+                    while side.telemetry.pop().is_ok() {}
+                }
+                std::thread::sleep(Duration::from_micros(200));
+            }
+            join.join()
+        });
+        let report = report.map_err(|_| loop_error(py, "the loop thread panicked"))?;
+        Ok(Some(report_dict(py, &report)?))
+    }
+}
+
+impl ControlLoop {
+    fn thread_ended(&self) -> bool {
+        match self.join.lock() {
+            Ok(guard) => guard.as_ref().is_none_or(|j| j.is_finished()),
+            Err(_) => true,
+        }
+    }
+
+    /// Push a command that has no answer. The locks are always taken without the GIL, so a
+    /// thread holding one never waits for the GIL.
+    fn send(&self, py: Python<'_>, command: LoopCommand) -> PyResult<()> {
+        let sent = py.detach(|| {
+            let mut side = self.command.lock().map_err(|_| "command lock poisoned")?;
+            side.commands
+                .push(command)
+                .map_err(|_| "the loop's command ring is full: is the loop running?")?;
+            self.thread.unpark();
+            Ok(())
+        });
+        sent.map_err(|message: &str| loop_error(py, message))
+    }
+
+    fn ask(&self, py: Python<'_>, command: LoopCommand) -> PyResult<String> {
+        if self.thread_ended() {
+            return Err(loop_error(py, "the loop has ended: start a new one"));
+        }
+        let answer = py.detach(|| {
+            let Ok(mut side) = self.command.lock() else {
+                return Err("command lock poisoned");
+            };
+            while side.replies.pop().is_ok() {} // answers nobody waited for
+            if side.commands.push(command).is_err() {
+                return Err("the loop's command ring is full: is the loop running?");
+            }
+            self.thread.unpark();
+            let until = Instant::now() + ANSWER_TIMEOUT;
+            loop {
+                if let Ok(reply) = side.replies.pop() {
+                    return Ok(reply);
+                }
+                if Instant::now() > until {
+                    return Err("the loop did not answer within 5 s: has it ended or stalled?");
+                }
+                std::thread::sleep(Duration::from_micros(20));
+            }
+        });
+        match answer {
+            Ok(Ok(state)) => Ok(state.name().to_string()),
+            Ok(Err(e)) => Err(refusal(py, e)),
+            Err(message) => Err(loop_error(py, message)),
+        }
+    }
+}
+
+fn refusal(py: Python<'_>, e: CoreError) -> PyErr {
+    match e {
+        CoreError::Refused { .. } => raise(py, "CommandRefusedError", e.to_string(), "", &[]),
+        _ => core_error(py, e, ""),
+    }
+}
+
+/// How one column is read from a tick's telemetry.
+type Column<'a> = dyn Fn(&TickSample) -> f64 + 'a;
+
+fn columns<'py>(py: Python<'py>, rows: &[TickSample]) -> PyResult<Bound<'py, PyDict>> {
+    let out = PyDict::new(py);
+    let f = |g: &dyn Fn(&TickSample) -> f64| Array1::from_iter(rows.iter().map(g));
+    out.set_item("t_s", f(&|r| r.time_s).into_pyarray(py))?;
+    let state = Array1::from_iter(rows.iter().map(|r| r.state as u8));
+    out.set_item("state", state.into_pyarray(py))?;
+    out.set_item("output_scale", f(&|r| r.output_scale).into_pyarray(py))?;
+    for (h, side) in SIDES.iter().enumerate() {
+        let handle = |r: &TickSample| r.sample.handles[h];
+        let named: [(&str, &Column<'_>); 14] = [
+            ("x_m", &|r| handle(r).position_m[0]),
+            ("y_m", &|r| handle(r).position_m[1]),
+            ("vx_m_s", &|r| handle(r).velocity_m_s[0]),
+            ("vy_m_s", &|r| handle(r).velocity_m_s[1]),
+            ("fx_human_n", &|r| handle(r).force_n[0]),
+            ("fy_human_n", &|r| handle(r).force_n[1]),
+            ("fx_rep_n", &|r| r.force_rep_n[h][0]),
+            ("fy_rep_n", &|r| r.force_rep_n[h][1]),
+            ("fx_coupling_n", &|r| r.force_coupling_n[h][0]),
+            ("fy_coupling_n", &|r| r.force_coupling_n[h][1]),
+            ("vx_cmd_m_s", &|r| r.command_m_s[h][0]),
+            ("vy_cmd_m_s", &|r| r.command_m_s[h][1]),
+            ("k", &|r| r.k[h]),
+            ("eta_per_m2", &|r| r.eta[h]),
+        ];
+        for (name, get) in named {
+            out.set_item(format!("{side}_{name}"), f(get).into_pyarray(py))?;
+        }
+        let inside = Array1::from_iter(rows.iter().map(|r| r.inside[h]));
+        out.set_item(format!("{side}_inside"), inside.into_pyarray(py))?;
+    }
+    Ok(out)
+}
+
+/// A fault as Python sees it: {"time_s", "cause", and the cause's values}.
+pub(crate) fn fault_dict<'py>(py: Python<'py>, event: &FaultEvent) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("time_s", event.time_s)?;
+    let (cause, handle, name, value): (&str, Option<usize>, &str, f64) = match event.cause {
+        FaultCause::NonFiniteSensor { handle } => ("NonFiniteSensor", Some(handle), "", 0.0),
+        FaultCause::SensorOutOfRange { handle, force_n } => {
+            ("SensorOutOfRange", Some(handle), "force_n", force_n)
+        }
+        FaultCause::StaleSample { age_s } => ("StaleSample", None, "age_s", age_s),
+        FaultCause::ForceLimit { handle, force_n } => {
+            ("ForceLimit", Some(handle), "force_n", force_n)
+        }
+        FaultCause::SpeedLimit { handle, speed_m_s } => {
+            ("SpeedLimit", Some(handle), "speed_m_s", speed_m_s)
+        }
+        FaultCause::WallCrossed { handle, x_m, y_m } => {
+            d.set_item("y_m", y_m)?;
+            ("WallCrossed", Some(handle), "x_m", x_m)
+        }
+        FaultCause::TravelLimit {
+            handle,
+            axis,
+            position_m,
+        } => {
+            d.set_item("axis", axis)?;
+            ("TravelLimit", Some(handle), "position_m", position_m)
+        }
+        FaultCause::EStop => ("EStop", None, "", 0.0),
+        FaultCause::DeviceLinkLost { silent_s } => ("DeviceLinkLost", None, "silent_s", silent_s),
+        FaultCause::SessionSilent { silent_s } => ("SessionSilent", None, "silent_s", silent_s),
+        _ => ("Unknown", None, "", 0.0),
+    };
+    d.set_item("cause", cause)?;
+    if let Some(h) = handle {
+        d.set_item("side", SIDES[h.min(1)])?;
+    }
+    if !name.is_empty() {
+        d.set_item(name, value)?;
+    }
+    Ok(d)
+}
+
+fn stats_dict<'py>(py: Python<'py>, s: &PeriodStats) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("count", s.count())?;
+    d.set_item("median_s", s.quantile_s(0.5))?;
+    d.set_item("p99_s", s.quantile_s(0.99))?;
+    d.set_item("max_s", s.max_s())?;
+    d.set_item("overruns", s.overruns())?;
+    Ok(d)
+}
+
+fn report_dict<'py>(py: Python<'py>, r: &LoopReport) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("ticks", r.ticks)?;
+    d.set_item("dropped", r.dropped)?;
+    d.set_item("periods", stats_dict(py, &r.periods)?)?;
+    d.set_item("lateness", stats_dict(py, &r.lateness)?)?;
+    d.set_item("realtime_priority", r.realtime.is_ok())?;
+    d.set_item(
+        "realtime_reason",
+        r.realtime.as_ref().err().cloned().unwrap_or_default(),
+    )?;
+    d.set_item("memory_locked", r.memory_locked.is_ok())?;
+    d.set_item(
+        "refused",
+        r.refused.map(|e| e.to_string()).unwrap_or_default(),
+    )?;
+    Ok(d)
+}
