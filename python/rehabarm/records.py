@@ -60,7 +60,8 @@ def _side_columns(side: str) -> list[tuple[str, pa.DataType]]:
 #: One row per tick: the round, the time since the round started, the supervisor's state
 #: (0 idle, 1 ready, 2 running, 3 paused, 4 fault) and output scale, then per handle (prefix
 #: ``left_`` / ``right_``) position, velocity, the person's force, the repulsive force, the
-#: mirror coupling's force, the commanded velocity, whether inside the field boundary, and the k and eta in force.
+#: mirror coupling's force, the commanded velocity, whether inside the field boundary, and
+#: the k and eta in force.
 SAMPLE_SCHEMA = pa.schema(
     [
         ("round", pa.int32()),
