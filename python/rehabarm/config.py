@@ -20,7 +20,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Strict, ValidationEr
 
 from rehabarm.errors import ConfigError
 
-__all__ = ["ConfigModel", "Range", "Triple", "range_within", "within"]
+__all__ = ["ConfigModel", "FieldCheckError", "Range", "Triple", "range_within", "within"]
 
 
 # Where the model being validated came from, and how deep in nested models validation is: the
@@ -59,12 +59,16 @@ class ConfigModel(BaseModel):
     def from_toml(cls, path: str | Path) -> Self:
         """Load and validate a TOML file; errors name the file, line and field."""
         path = Path(path)
-        text = _read(path)
+        return cls.from_toml_text(_read(path), str(path))
+
+    @classmethod
+    def from_toml_text(cls, text: str, source: str = "<toml>") -> Self:
+        """Validate a TOML document given as text; errors name `source`, the line and field."""
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(str(path), "", None, f"not valid TOML ({exc})") from None
-        return cls._validate(data, str(path), text)
+            raise ConfigError(source, "", None, f"not valid TOML ({exc})") from None
+        return cls._validate(data, source, text)
 
     @classmethod
     def _validate(cls, data: dict[str, Any], source: str, text: str | None) -> Self:
@@ -73,6 +77,20 @@ class ConfigModel(BaseModel):
             return cls(**data)
         finally:
             _SOURCE.reset(token)
+
+
+class FieldCheckError(ValueError):
+    """Raised inside a model validator to blame one field of the model (a check across fields).
+
+    `field` is relative to the model that raises (``"learner"``, or ``("phases", 2, "name")``);
+    the :class:`~rehabarm.errors.ConfigError` then names that field, its value and its line.
+    """
+
+    def __init__(self, field: str | tuple[str | int, ...], expected: str, value: Any = None):
+        super().__init__(expected)
+        self.loc = tuple(field.split(".")) if isinstance(field, str) else tuple(field)
+        self.expected = expected
+        self.value = value
 
 
 def _fmt(x: float) -> str:
@@ -91,7 +109,7 @@ def within(lo: float, hi: float, unit: str) -> AfterValidator:
             return None
         if not (lo <= x <= hi):  # also refuses NaN
             raise ValueError(f"expected {_fmt(lo)} <= value <= {_fmt(hi)} ({unit})")
-        return float(x)
+        return x if isinstance(x, int) else float(x)  # an int field stays an int
 
     return AfterValidator(check)
 
@@ -169,21 +187,43 @@ _KEY_RE = re.compile(r"""^\s*("?)([A-Za-z0-9_\-]+)\1\s*=""")
 _TABLE_RE = re.compile(r"^\s*\[+\s*([^\]]+?)\s*\]+")
 
 
+def _table_path(names: list[str], array: bool, counts: dict[tuple[Any, ...], int]) -> list[Any]:
+    """A table header's path as pydantic locates it: an array of tables' entries by index."""
+    path: list[Any] = []
+    for i, name in enumerate(names):
+        path.append(name)
+        key = tuple(path)
+        if array and i == len(names) - 1:  # [[phases]]: the next entry of the array
+            counts[key] = counts.get(key, -1) + 1
+            path.append(counts[key])
+        elif key in counts:  # [phases.sub] after [[phases]]: within its latest entry
+            path.append(counts[key])
+    return path
+
+
 def _line_of(text: str, loc: tuple[Any, ...]) -> int | None:
-    """Best-effort 1-based line of the key at `loc` in a TOML text (None if not found)."""
-    keys = [str(k) for k in loc if not isinstance(k, int)]
-    if not keys:
+    """Best-effort 1-based line of `loc` in a TOML text: the line of its key, else (a missing
+    key, a check across a table's keys) the header of the deepest table holding it."""
+    if not loc:
         return None
-    table: list[str] = []
+    want = list(loc)
+    table: list[Any] = []
+    counts: dict[tuple[Any, ...], int] = {}
+    header_line, header_depth = None, 0
     for number, line in enumerate(text.splitlines(), start=1):
         header = _TABLE_RE.match(line)
         if header:
-            table = [p.strip().strip('"') for p in header.group(1).split(".")]
+            names = [p.strip().strip('"') for p in header.group(1).split(".")]
+            table = _table_path(names, line.lstrip().startswith("[["), counts)
+            if want[: len(table)] == table and len(table) > header_depth:
+                header_line, header_depth = number, len(table)
             continue
         key = _KEY_RE.match(line)
-        if key and [*table, key.group(2)] == keys[: len(table) + 1] and len(table) < len(keys):
-            return number
-    return None
+        if key:
+            path = [*table, key.group(2)]
+            if want[: len(path)] == path:
+                return number
+    return header_line
 
 
 def _config_error(
@@ -194,10 +234,16 @@ def _config_error(
     errors = sorted(exc.errors(include_url=False), key=lambda e: e["type"] != "extra_forbidden")
     first = errors[0]
     loc = tuple(first["loc"])
+    blamed = first.get("ctx", {}).get("error")
+    if isinstance(blamed, FieldCheckError):  # a check across fields that names one of them
+        loc += blamed.loc
+        value, expected = blamed.value, blamed.expected
+    else:
+        whole = not loc  # a check across fields names them in its message
+        missing = first["type"] in ("missing", "extra_forbidden")
+        value = None if whole or missing else first["input"]
+        expected = _expected(cls, first)
     field = ".".join(str(p) for p in loc)
-    whole = not loc  # a check across fields names them in its message
-    value = None if whole or first["type"] in ("missing", "extra_forbidden") else first["input"]
-    expected = _expected(cls, first)
     if len(errors) > 1:
         expected += f" (and {len(errors) - 1} more error{'s' if len(errors) > 2 else ''})"
     line = _line_of(text, loc) if text is not None else None
