@@ -34,7 +34,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from dataclasses import field as dataclass_field
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -126,6 +126,11 @@ class ControllerSettings(ConfigModel):
     n_nodes: Annotated[int, within(1, 200, "nodes")] = Field(20, description="RBF nodes (Eq 22)")
     alpha: Annotated[float, within(0.0, 1.0, "relative")] = Field(
         1e-6, description="ridge regularisation of the networks"
+    )
+    tie_break: Literal["nearest", "least_assistance"] = Field(
+        "nearest",
+        description="among equally close candidates (all within x*): the one nearest the "
+        "current level, or the smallest k (the least assistance that still meets x*)",
     )
 
     @model_validator(mode="after")
@@ -309,7 +314,10 @@ class DifficultyController:
         closeness = np.zeros(len(grid))
         closeness[pool] = topsis(cost[pool], s.weights, [False, False, False])
         best = np.flatnonzero(np.isclose(closeness, closeness.max(), rtol=0, atol=1e-12))
-        pick = int(best[np.argmin(np.abs(grid[best] - k))])  # among equals, the nearest
+        if s.tie_break == "least_assistance":
+            pick = int(best[np.argmin(grid[best])])  # among equals, the most challenging
+        else:
+            pick = int(best[np.argmin(np.abs(grid[best] - k))])  # among equals, the nearest
         k_next, note = self._limit(k, float(grid[pick]))
         within = bool(np.all(cost[pick] == 0.0))
         why = (

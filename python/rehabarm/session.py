@@ -1,0 +1,536 @@
+"""The session runner: a protocol's rounds on a robot, learning between rounds, every round kept.
+
+For each round of each phase (:mod:`rehabarm.protocol`) the runner sets k and eta of both
+handles (ramped in by the core), couples the handles for mirror tasks (the unaffected side
+leads), starts the round (the simulated subject takes its task), runs the loop for the round's
+length and collects its samples. Between rounds it measures the indicators of a reach (Eq
+12-14) against the phase's desired ones (Eq 15-19), and runs the phase's learner: eta learning
+on boundary traces (Eq 8-11, :class:`~rehabarm.constraint.EtaLearner`) or difficulty control on
+reaches (Eq 20-26, one :class:`~rehabarm.difficulty.DifficultyController` per level and side).
+
+Safety: a fault of the supervisor ends the round as ``faulted`` (an event with its cause and
+values); the runner resets the supervisor once the cause is gone and runs the round again, once;
+a second fault, or a reset refused, aborts the session (:class:`~rehabarm.errors.SessionError`,
+stored as aborted with its reason). Every finished round is stored at once (:mod:`rehabarm.store`).
+
+The RBF networks' pre-training data (the paper's 1,200 groups from earlier sessions) comes from
+an in-silico sweep of the virtual subject over the allowed levels (``pretrain_rounds`` of the
+protocol; rounds marked ``pretrain``), or from earlier rounds given by the caller.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+from numpy.typing import NDArray
+
+from rehabarm import __version__
+from rehabarm.constraint import EtaLearner, RepulsiveField
+from rehabarm.control import LIMIT_KEYS, ControlLoop
+from rehabarm.difficulty import DifficultyController
+from rehabarm.errors import CommandRefusedError, InputError, SessionError
+from rehabarm.indicators import measure
+from rehabarm.protocol import Phase, Protocol
+from rehabarm.records import INDICATOR_KEYS, SAMPLE_SCHEMA, EventRecord, RoundRecord, SideRound
+from rehabarm.setup import Setup
+from rehabarm.sim import REST, task_tuple, trace_path
+from rehabarm.subject import SIDES, Subject
+from rehabarm.workspace import Workspace, build_workspaces
+
+__all__ = ["PlannedRound", "SessionResult", "SessionRunner", "plan_rounds"]
+
+TRACE_START_S = 0.2  #: a trace starts this long after its round, the hand at rest first
+Columns = dict[str, NDArray[Any]]
+
+
+@dataclass(frozen=True)
+class PlannedRound:
+    """One round as planned from the protocol: its phase, tasks per side and length."""
+
+    index: int
+    phase: Phase
+    level: int | None
+    tasks: tuple[tuple, tuple]  #: (left, right) as the core takes them
+    duration_s: float
+    movement_s: tuple[float, float]  #: when the movement is meant to happen, round time [s]
+
+
+def plan_rounds(
+    protocol: Protocol, workspaces: Mapping[str, Workspace], first_index: int = 0
+) -> list[PlannedRound]:
+    """Every round of the protocol with each side's task (reaches alternate direction; a
+    trace tours the boundary ``trace_inset_mm`` inside it, left as the phase says, right
+    mirrored)."""
+    levels = {p.name: i for i, p in enumerate(protocol.difficulty_levels())}
+    out: list[PlannedRound] = []
+    for phase in protocol.phases:
+        desired = protocol.desired(phase)
+        paths = {}
+        if not phase.is_reach:
+            inset = (phase.trace_inset_mm or 0.0) * 1e-3
+            paths = {s: trace_path(workspaces[s], inset, phase.clockwise(s)) for s in SIDES}
+        for r in range(phase.rounds):
+            tasks = []
+            if phase.is_reach:
+                assert desired is not None
+                for side in SIDES:
+                    a, b = phase.targets_m(side)
+                    frm, to = (a, b) if r % 2 == 0 else (b, a)
+                    tasks.append(task_tuple("reach", [frm, to], desired.duration_s, 0.0))
+                movement = (0.0, desired.duration_s)
+            else:
+                speed = (phase.trace_speed_mm_s or 100.0) * 1e-3
+                for side in SIDES:
+                    tasks.append(task_tuple("trace", paths[side], speed, TRACE_START_S))
+                length = max(_closed_length(paths[s]) for s in SIDES)
+                movement = (TRACE_START_S, TRACE_START_S + length / speed)
+            out.append(
+                PlannedRound(
+                    index=first_index + len(out),
+                    phase=phase,
+                    level=levels.get(phase.name),
+                    tasks=(tasks[0], tasks[1]),
+                    duration_s=movement[1] + phase.rest_s,
+                    movement_s=movement,
+                )
+            )
+    return out
+
+
+def _closed_length(path: NDArray[np.float64]) -> float:
+    return float(np.linalg.norm(np.diff(np.vstack([path, path[:1]]), axis=0), axis=1).sum())
+
+
+def _start_point(task: tuple) -> list[float]:
+    return list(task[1][0]) if task[0] != "rest" else [0.0, 0.0]
+
+
+@dataclass
+class SessionResult:
+    """What a session produced (also in the store when one was given)."""
+
+    rounds: list[RoundRecord]
+    events: list[EventRecord]
+    status: str  #: "finished" or "aborted"
+    reason: str = ""
+    session_id: int | None = None
+    samples: pa.Table | None = None  #: kept when ``keep_samples``
+    eta_final: dict[str, float] = field(default_factory=dict)
+    wall_s: float = 0.0
+    simulated_s: float = 0.0
+
+
+class SessionRunner:
+    """Runs a protocol for a subject on a device (module docstring).
+
+    Parameters
+    ----------
+    protocol : Protocol
+    subject, setup : Subject, Setup
+    device : "sim" or "udp://HOST:PORT"
+    store : rehabarm.store.Store, optional
+        Where the session, its rounds, events and samples go as they happen.
+    fm_ue : float or per side
+        Fugl-Meyer score of the virtual subject (66: healthy); the side with the lower score is
+        the affected one (it follows in mirror tasks).
+    eta0 : per side, optional
+        Start eta (e.g. carried over from an earlier session's eta learning).
+    pretrain : bool
+        Run the protocol's in-silico pre-training sweep before difficulty phases.
+    """
+
+    def __init__(
+        self,
+        protocol: Protocol,
+        subject: Subject,
+        setup: Setup | None = None,
+        *,
+        device: str = "sim",
+        store: Any = None,
+        protocol_text: str = "",
+        subject_name: str = "",
+        fm_ue: float | Mapping[str, float] = 66.0,
+        eta0: Mapping[str, float] | None = None,
+        seed: int = 0,
+        workspaces: Mapping[str, Workspace] | None = None,
+        samples: int = 1_000_000,
+        pretrain: bool = True,
+        keep_samples: bool = False,
+        progress: Callable[[int, int], None] | None = None,
+    ) -> None:
+        self.protocol = protocol
+        self.subject = subject
+        self.setup = setup or Setup()
+        self.device = device
+        self.store = store
+        self.protocol_text = protocol_text
+        self.subject_name = subject_name or f"subject-{subject.height_mm:.0f}mm"
+        scores = fm_ue if isinstance(fm_ue, Mapping) else {s: float(fm_ue) for s in SIDES}
+        self.fm_ue = {s: float(scores[s]) for s in SIDES}
+        self.eta0 = dict(eta0 or {s: protocol.field.eta0_per_m2 for s in SIDES})
+        self.seed = int(seed)
+        self.workspaces = dict(
+            workspaces or build_workspaces(subject, self.setup, samples=samples, seed=seed)
+        )
+        self.pretrain = pretrain
+        self.keep_samples = keep_samples
+        self.progress = progress
+        self.rounds = plan_rounds(protocol, self.workspaces)
+        lo = min(self.fm_ue.values())
+        affected = [s for s in SIDES if self.fm_ue[s] == lo and self.fm_ue[s] < 66.0]
+        self.affected_side = affected[0] if len(affected) == 1 else None
+
+    # -- the loop ---------------------------------------------------------------------------
+    def _loop(self, rounds: Sequence[PlannedRound], k: Mapping[str, float], seed: int):
+        p = self.protocol
+        first = rounds[0].tasks if rounds else (REST, REST)
+        start = [[*_start_point(first[h]), self.setup.plane_z_m] for h in range(2)]
+        simulated = self.device == "sim"
+        return ControlLoop(
+            self.workspaces,
+            self.setup,
+            k=[k[s] for s in SIDES],
+            eta=[self.eta0[s] for s in SIDES],
+            device=self.device,
+            mode="stepped" if simulated else "realtime",
+            schedule=[r.tasks for r in rounds] if simulated else (),
+            start_m=np.asarray(start) if simulated else None,
+            fm_ue=[self.fm_ue[s] for s in SIDES],
+            seed=seed,
+            d0_m=p.field.d0_m,
+            gain_nm=p.field.gain_nm,
+            ramp_s=p.field.ramp_s,
+            wall_margin_mm=p.limits.wall_margin_mm,
+            limits=dict(zip(LIMIT_KEYS, p.limits.core_limits(), strict=True)),
+            coupling=(p.coupling.stiffness_n_m, p.coupling.damping_ns_m, p.coupling.max_force_n),
+        )
+
+    @staticmethod
+    def _run_ticks(loop: ControlLoop, ticks: int) -> Columns:
+        if loop.mode == "stepped":
+            return loop.advance(ticks)
+        parts: list[Columns] = []
+        got, until = 0, time.monotonic() + ticks / loop.rate_hz + 1.0
+        while got < ticks and time.monotonic() < until:
+            time.sleep(0.02)
+            loop.heartbeat()
+            part = loop.drain()
+            got += len(part["t_s"])
+            parts.append(part)
+        return {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+
+    def _start(self, loop: ControlLoop) -> None:
+        self._run_ticks(loop, 1)  # a first sample for the supervisor
+        loop.command("arm")
+        loop.command("start")
+
+    # -- the session ------------------------------------------------------------------------
+    def run(self) -> SessionResult:
+        """Run every round; returns the result (and stores it as it goes)."""
+        began = time.perf_counter()
+        session_id = self._open_store()
+        learners = {s: self.protocol.eta_learner() for s in SIDES}
+        for s in SIDES:
+            learners[s] = _with_eta0(learners[s], self.eta0[s])
+        controllers = self._controllers()
+        result = SessionResult(rounds=[], events=[], status="finished", session_id=session_id)
+        if self.pretrain and controllers and self.protocol.difficulty.pretrain_rounds:
+            self._pretrain(controllers, result)
+        k = {s: self._initial_k(self.rounds[0], controllers, s) for s in SIDES}
+        loop = self._loop(self.rounds, k, self.seed)
+        writer = self.store.sample_writer(session_id) if self.store is not None else None
+        kept: list[pa.Table] = []
+        t0 = 0.0
+        try:
+            self._start(loop)
+            for planned in self.rounds:
+                record, table = self._round(loop, planned, learners, controllers, result, t0)
+                t0 += planned.duration_s
+                result.rounds.append(record)
+                if writer is not None:
+                    writer.append(planned.index, table)
+                    writer.flush()
+                    self.store.finish_round(session_id, record)
+                if self.keep_samples:
+                    kept.append(table)
+                if self.progress:
+                    self.progress(planned.index + 1, len(self.rounds))
+        except SessionError as exc:
+            result.status, result.reason = "aborted", str(exc)
+            self._event(result, EventRecord(t0, None, "session", "Aborted", {"reason": str(exc)}))
+        finally:
+            loop.close()
+            if writer is not None:
+                writer.close()
+            if self.store is not None:
+                self.store.finish_session(session_id, result.status, result.reason)
+        result.eta_final = {s: learners[s].eta_ for s in SIDES}
+        result.samples = pa.concat_tables(kept) if kept else None
+        result.wall_s = time.perf_counter() - began
+        result.simulated_s = t0
+        if result.status == "aborted":
+            raise SessionError(f"session aborted: {result.reason}") from None
+        return result
+
+    def _open_store(self) -> int | None:
+        if self.store is None:
+            return None
+        subject_id = self.store.ensure_subject(
+            self.subject_name, self.subject.model_dump(mode="json")
+        )
+        setup_id = self.store.ensure_setup(self.setup.model_dump(mode="json"))
+        config = {
+            "protocol": self.protocol.resolved(),
+            "subject": self.subject.model_dump(mode="json"),
+            "setup": self.setup.model_dump(mode="json"),
+            "device": self.device,
+            "fm_ue": self.fm_ue,
+            "eta0": self.eta0,
+            "pretrain": self.pretrain,
+        }
+        return self.store.start_session(
+            subject_id,
+            setup_id,
+            self.protocol.name,
+            self.protocol_text,
+            config,
+            __version__,
+            self.seed,
+        )
+
+    def _event(self, result: SessionResult, event: EventRecord) -> None:
+        result.events.append(event)
+        if self.store is not None and result.session_id is not None:
+            self.store.add_event(result.session_id, event)
+
+    def _controllers(self) -> dict[tuple[int, str], DifficultyController]:
+        out = {}
+        for level, phase in enumerate(self.protocol.difficulty_levels()):
+            desired = self.protocol.desired(phase)
+            assert desired is not None
+            for side in SIDES:
+                out[level, side] = DifficultyController(
+                    desired.peak_speed_m_s, self.protocol.difficulty.controller
+                )
+        return out
+
+    def _initial_k(self, planned: PlannedRound, controllers: Mapping, side: str) -> float:
+        if planned.level is not None:
+            return float(controllers[planned.level, side].k_)
+        assert planned.phase.k is not None
+        return float(planned.phase.k)
+
+    def _round(
+        self,
+        loop: ControlLoop,
+        planned: PlannedRound,
+        learners: Mapping[str, EtaLearner],
+        controllers: Mapping[tuple[int, str], DifficultyController],
+        result: SessionResult,
+        t0: float,
+    ) -> tuple[RoundRecord, pa.Table]:
+        phase = planned.phase
+        k = {s: self._initial_k(planned, controllers, s) for s in SIDES}
+        eta = {s: learners[s].eta_ for s in SIDES}
+        for attempt in (1, 2):
+            for side in SIDES:
+                loop.set_levels(side, k[side], eta[side])
+            leader = self.protocol.coupling.leader_side(self.affected_side or "none")
+            loop.set_coupling(leader if phase.is_mirror else None)
+            loop.begin_round(planned.index)
+            rows = self._run_ticks(loop, round(planned.duration_s * loop.rate_hz))
+            faults = loop.faults()
+            if not faults:
+                break
+            for f in faults:
+                values = {key: v for key, v in f.items() if key not in ("time_s", "cause")}
+                event = EventRecord(f["time_s"], planned.index, "fault", f["cause"], values)
+                self._event(result, event)
+            if attempt == 2:
+                raise SessionError(
+                    f"round {planned.index} ({phase.name}) faulted twice: {faults[0]['cause']}"
+                )
+            self._recover(loop, planned, faults[0]["cause"])
+        table = _table(rows, planned.index)
+        sides = {
+            s: self._side(rows, planned, s, k[s], eta[s], learners, controllers) for s in SIDES
+        }
+        record = RoundRecord(
+            index=planned.index,
+            phase=phase.name,
+            task=phase.task,
+            level=planned.level,
+            started_s=t0,
+            duration_s=planned.duration_s,
+            status="done",
+            sides=sides,
+        )
+        return record, table
+
+    def _recover(self, loop: ControlLoop, planned: PlannedRound, cause: str) -> None:
+        try:
+            loop.command("reset")
+            self._run_ticks(loop, 1)
+            loop.command("arm")
+            loop.command("start")
+        except CommandRefusedError as exc:
+            raise SessionError(
+                f"round {planned.index}: fault {cause}, and the supervisor refused to resume "
+                f"({exc})"
+            ) from None
+
+    def _side(
+        self,
+        rows: Columns,
+        planned: PlannedRound,
+        side: str,
+        k: float,
+        eta: float,
+        learners: Mapping[str, EtaLearner],
+        controllers: Mapping[tuple[int, str], DifficultyController],
+    ) -> SideRound:
+        phase = planned.phase
+        t = rows["t_s"] - rows["t_s"][0]
+        p = np.column_stack([rows[f"{side}_x_m"], rows[f"{side}_y_m"]])
+        f_h = np.hypot(rows[f"{side}_fx_human_n"], rows[f"{side}_fy_human_n"])
+        f_rep = np.hypot(rows[f"{side}_fx_rep_n"], rows[f"{side}_fy_rep_n"])
+        dt = np.diff(t, prepend=t[0])
+        outside_s = float(dt[~rows[f"{side}_inside"]].sum())
+        desired = measured = decision = None
+        deviation = None
+        lo, hi = planned.movement_s
+        if phase.is_reach:
+            want = self.protocol.desired(phase)
+            assert want is not None
+            m = measure(t, p, self.protocol.indicators)
+            measured = m.to_dict()
+            measured.update(
+                peak_speed_m_s=m.peak_speed_m_s, smoothness=m.smoothness, duration_s=m.duration_s
+            )
+            desired = {key: float(getattr(want, key)) for key in INDICATOR_KEYS}
+            lo, hi = m.start_s, m.end_s
+            if phase.learner == "difficulty" and planned.level is not None:
+                errors = [desired[key] - float(measured[key]) for key in INDICATOR_KEYS]
+                controller = controllers[planned.level, side]
+                decision = controller.update(
+                    float(np.clip(k, *controller.settings.k_range)), errors
+                )
+                decision = decision.to_dict()
+        window = (t >= lo) & (t <= hi)
+        if phase.learner == "eta":
+            field = RepulsiveField.from_workspace(self.workspaces[side], eta=eta)
+            d = field.signed_distance(p[window])
+            chosen = learners[side].update(d)
+            deviation = chosen.deviation_m
+            decision = {
+                "eta": chosen.eta,
+                "eta_next": chosen.eta_next,
+                "target_distance_m": chosen.target_distance_m,
+                "deviation_m": chosen.deviation_m,
+                "signed_deviation_m": chosen.signed_deviation_m,
+                "converged": chosen.converged,
+            }
+        return SideRound(
+            k=k,
+            eta_per_m2=eta,
+            desired=desired,
+            measured=measured,
+            mean_force_human_n=float(f_h[window].mean()) if window.any() else float("nan"),
+            mean_force_rep_n=float(f_rep.mean()),
+            max_force_rep_n=float(f_rep.max()),
+            deviation_m=deviation,
+            left_workspace_s=outside_s,
+            decision=decision,
+        )
+
+    def _pretrain(
+        self, controllers: Mapping[tuple[int, str], DifficultyController], result: SessionResult
+    ) -> None:
+        """The in-silico sweep: rounds of each difficulty phase at random levels in the
+        allowed range, measured like any round, given to the controllers (not stored)."""
+        levels = self.protocol.difficulty_levels()
+        n = self.protocol.difficulty.pretrain_rounds
+        rng = np.random.default_rng(self.seed + 7919)
+        lo, hi = self.protocol.difficulty.controller.k_range
+        sweep = []
+        plans = plan_rounds(self.protocol.model_copy(update={"phases": levels}), self.workspaces, 0)
+        by_level: dict[int, list[PlannedRound]] = {}
+        for r in plans:
+            by_level.setdefault(r.level or 0, []).append(r)
+        for i in range(n):
+            template = by_level[i % len(levels)][(i // len(levels)) % 2]
+            sweep.append(
+                PlannedRound(
+                    i,
+                    template.phase,
+                    i % len(levels),
+                    template.tasks,
+                    template.duration_s,
+                    template.movement_s,
+                )
+            )
+        ks = rng.uniform(max(lo, 0.005), hi, size=(n, 2))
+        loop = self._loop(sweep, {s: float(ks[0, j]) for j, s in enumerate(SIDES)}, self.seed + 1)
+        data: dict[tuple[int, str], list[tuple[float, list[float]]]] = {}
+        try:
+            self._start(loop)
+            for planned, kk in zip(sweep, ks, strict=True):
+                for j, side in enumerate(SIDES):
+                    loop.set_levels(side, float(kk[j]), self.eta0[side])
+                loop.begin_round(planned.index)
+                rows = loop.advance(round(planned.duration_s * loop.rate_hz))
+                if loop.faults():
+                    self._recover(loop, planned, "pre-training")
+                    continue
+                want = self.protocol.desired(planned.phase)
+                assert want is not None
+                t = rows["t_s"] - rows["t_s"][0]
+                for j, side in enumerate(SIDES):
+                    p = np.column_stack([rows[f"{side}_x_m"], rows[f"{side}_y_m"]])
+                    m = measure(t, p, self.protocol.indicators)
+                    errors = [
+                        want.peak_speed_m_s - m.peak_speed_m_s,
+                        want.smoothness - m.smoothness,
+                        want.duration_s - m.duration_s,
+                    ]
+                    data.setdefault((planned.level or 0, side), []).append((float(kk[j]), errors))
+        finally:
+            loop.close()
+        for key, rounds in data.items():
+            controllers[key].pretrain([r[0] for r in rounds], [r[1] for r in rounds])
+        self._event(
+            result,
+            EventRecord(0.0, None, "session", "Pretrained", {"rounds": n, "source": "in silico"}),
+        )
+
+
+def _with_eta0(learner: EtaLearner, eta0: float) -> EtaLearner:
+    if eta0 == learner.eta0:
+        return learner
+    if not (learner.eta_min <= eta0 <= learner.eta_max):
+        raise InputError(
+            f"eta0 = {eta0!r}: expected within [{learner.eta_min:g}, {learner.eta_max:g}] 1/m^2"
+        )
+    return EtaLearner(
+        eta0=eta0,
+        d_eta=learner.d_eta,
+        rate=learner.rate,
+        epsilon_m=learner.epsilon_m,
+        rule=learner.rule,
+        eta_min=learner.eta_min,
+        eta_max=learner.eta_max,
+    )
+
+
+def _table(rows: Columns, round_index: int) -> pa.Table:
+    n = len(rows["t_s"])
+    t0 = rows["t_s"][0] if n else 0.0
+    columns = {"round": np.full(n, round_index, dtype=np.int32), "t_s": rows["t_s"] - t0}
+    for name in SAMPLE_SCHEMA.names[2:]:
+        columns[name] = rows[name]
+    return pa.table(columns, schema=SAMPLE_SCHEMA)
