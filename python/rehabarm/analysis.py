@@ -25,6 +25,7 @@ from scipy import stats
 
 from rehabarm.errors import InputError
 from rehabarm.records import INDICATOR_KEYS, EventRecord, RoundRecord, SessionInfo
+from rehabarm.subject import SIDES
 
 __all__ = [
     "REACH_TASKS",
@@ -45,7 +46,7 @@ __all__ = [
 
 REACH_TASKS = ("reach", "mirror_reach")  #: tasks with performance indicators (Eq 12-14)
 TRACE_TASKS = ("trace", "mirror_trace")  #: boundary-tracing tasks (eta learning, Eq 8-11)
-SIDES = ("left", "right")
+
 BOTH = "both"  #: the side name of a test on the two handles together
 
 #: RMSE keys and the factor from the indicator's SI unit (peak speed m/s -> mm/s).

@@ -432,3 +432,50 @@ def main(argv: list[str] | None = None) -> Any:
     except OSError as exc:
         _fail(f"{exc.filename or ''}: {exc.strerror}" if exc.strerror else str(exc), 1)
     return None
+
+
+# --- rehabarm report: a stored session's report (rehabarm.report) ---------------------------
+
+
+def report_command(store: Any, session_id: int, out_dir: Path) -> Path:
+    """Write the report of session `session_id` from `store` into `out_dir`; return the page.
+
+    `store` is anything with ``session(id)``, ``rounds(id)``, ``events(id)`` and
+    ``samples(id)`` returning the shared records (:mod:`rehabarm.records`) and an Arrow table:
+    :func:`rehabarm.store.open_store`'s store, or a stand-in in tests.
+    """
+    from rehabarm.report import write_report
+
+    info = store.session(session_id)
+    return write_report(
+        info,
+        store.rounds(session_id),
+        store.events(session_id),
+        store.samples(session_id),
+        out_dir,
+    )
+
+
+@app.command("report")
+def report_cli(
+    session: Annotated[int, typer.Argument(metavar="SESSION", help="Session id (as stored).")],
+    db: Annotated[
+        str,
+        typer.Option("--db", envvar="REHABARM_DB", help="Database URL (or env REHABARM_DB)."),
+    ] = "sqlite:///rehabarm.db",
+    out: Annotated[
+        Path | None,
+        typer.Option("--out", help="Output directory; default out/reports/session-ID."),
+    ] = None,
+) -> None:
+    """Write a session's report: index.html and its figures, offline (Figures 6-10)."""
+    from rehabarm.store import open_store  # type: ignore[import-not-found, unused-ignore]
+
+    store = open_store(db)
+    try:
+        page = report_command(store, session, out or Path("out/reports") / f"session-{session}")
+    finally:
+        close = getattr(store, "close", None)
+        if close is not None:
+            close()
+    typer.echo(f"report: {page}")
