@@ -259,11 +259,11 @@ def _forces(rs: Sequence[RoundRecord], side: str, level: int) -> np.ndarray:
     for r in rs:
         missing = [s for s in names if s not in r.sides]
         if missing:
-            raise InputError(f"round {r.index} (level {level}) has no {missing[0]} handle")
+            raise InputError(f"round index {r.index} (level {level}) has no {missing[0]} handle")
         f = [r.sides[s].mean_force_human_n for s in names]
         if not np.isfinite(f).all():
             raise InputError(
-                f"round {r.index} (level {level}): mean human force {f} N is not finite"
+                f"round index {r.index} (level {level}): mean human force {f} N is not finite"
             )
         values.append(float(np.mean(f)))
     return np.asarray(values)

@@ -320,9 +320,10 @@ def _forces_section(rounds: Sequence[RoundRecord], fig: _Figures) -> str:
     for level, rs in by_level.items():
         row = [f"<td>T{level + 1}</td>"]
         for side in SIDES:
-            f = np.array([r.sides[side].mean_force_human_n for r in rs if side in r.sides])
+            f = figures.level_force_values(rs, side)
+            mean = float(np.mean(f)) if len(f) else float("nan")
             sd = float(np.std(f, ddof=1)) if len(f) > 1 else float("nan")
-            row.append(f"<td>{_num(float(np.mean(f)), '.2f')} ± {_num(sd, '.2f')}</td>")
+            row.append(f"<td>{_num(mean, '.2f')} ± {_num(sd, '.2f')}</td>")
         stats_rows.append(row)
     parts = [
         "<h2>Hand forces per trial</h2>",

@@ -24,6 +24,7 @@ from rehabarm.records import RoundRecord
 from rehabarm.subject import SIDES
 
 __all__ = [
+    "level_force_values",
     "plot_force_traces",
     "plot_indicators",
     "plot_level_forces",
@@ -196,19 +197,23 @@ def plot_indicators(rounds: Sequence[RoundRecord]) -> Figure:
     return fig
 
 
+def level_force_values(rs: Sequence[RoundRecord], side: str) -> np.ndarray:
+    """The finite mean human forces [N] of rounds `rs` on `side` (rounds without one left out)."""
+    f = np.array([r.sides[side].mean_force_human_n for r in rs if side in r.sides], dtype=float)
+    return f[np.isfinite(f)]
+
+
 def plot_level_forces(rounds: Sequence[RoundRecord]) -> Figure:
     """Mean human force of each round, by level, per handle: box plots and means (Figure 9)."""
     by_level = level_rounds(rounds)
     fig = Figure(figsize=(10, 3.8), layout="constrained")
     axes = fig.subplots(1, 2, sharey=True)
     for ax, side in zip(axes, SIDES, strict=True):
-        data = [
-            [r.sides[side].mean_force_human_n for r in rs if side in r.sides]
-            for rs in by_level.values()
-        ]
+        data = [level_force_values(rs, side) for rs in by_level.values()]
         pos = np.arange(1, len(data) + 1)
         ax.boxplot(data, positions=pos, widths=0.5)
-        ax.plot(pos, [np.mean(d) for d in data], "o", color=_COLOURS[side], label="mean")
+        means = [float(np.mean(d)) if len(d) else np.nan for d in data]
+        ax.plot(pos, means, "o", color=_COLOURS[side], label="mean")
         ax.set_xticks(pos, [f"T{lv + 1}" for lv in by_level])
         ax.set_title(f"{side} handle", fontsize="medium")
         ax.set_xlabel("trial (difficulty level)")

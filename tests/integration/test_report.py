@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from datetime import UTC, datetime
 from html.parser import HTMLParser
 from pathlib import Path
@@ -363,3 +363,18 @@ def test_report_command_line_declares_its_options() -> None:
     assert result.exit_code == 0, result.output
     for text in ("SESSION", "--db", "REHABARM_DB", "--out"):
         assert text in result.output
+
+
+def test_report_of_a_session_with_a_faulted_round(tmp_path: Path) -> None:
+    rounds = experiment2(seed=6)
+    hit = rounds[34]
+    broken = {
+        s: replace(sr, measured=None, mean_force_human_n=float("nan"))
+        for s, sr in hit.sides.items()
+    }
+    rounds[34] = replace(hit, status="faulted", sides=broken)
+    parsed, text = check_page(write_report(info(6, "experiment-2"), rounds, EVENTS, None, tmp_path))
+    assert "1 faulted" in text
+    assert "Paired t-tests left out: round index 34 (level 3)" in text
+    assert set(parsed.images) == {"indicators.png", "level_forces.png"}
+    assert len(analysis.reach_pairs(rounds)) == 78
