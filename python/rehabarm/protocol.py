@@ -288,8 +288,10 @@ class Phase(ConfigModel):
     trace_speed_mm_s: Annotated[float | None, within(1.0, 1000.0, "mm/s")] = Field(
         None, description="trace: speed along the path (default 100)"
     )
-    trace_inset_mm: Annotated[float | None, within(0.0, 200.0, "mm")] = Field(
-        None, description="trace: the path this far inside the boundary (default 20)"
+    trace_inset_mm: Annotated[float | None, within(-100.0, 200.0, "mm")] = Field(
+        None,
+        description="trace: the path this far inside the boundary (default 20; negative: "
+        "outside it, as a subject aiming at the edge of its real reach)",
     )
 
     @model_validator(mode="before")

@@ -462,19 +462,29 @@ class SessionRunner:
         by_level: dict[int, list[PlannedRound]] = {}
         for r in plans:
             by_level.setdefault(r.level or 0, []).append(r)
-        for i in range(n):
-            template = by_level[i % len(levels)][(i // len(levels)) % 2]
-            sweep.append(
-                PlannedRound(
-                    i,
-                    template.phase,
-                    i % len(levels),
-                    template.tasks,
-                    template.duration_s,
-                    template.movement_s,
+        # level by level, k rising gradually over the allowed range: a subject whose k jumps
+        # every round never matches its internal model to it (it adapts within about a
+        # second), which a session, changing k by at most max_step a round, does not see
+        per_level = -(-n // len(levels))
+        ks = np.empty((0, 2))
+        for level in range(len(levels)):
+            count = min(per_level, n - level * per_level)
+            if count <= 0:
+                break
+            block = np.sort(rng.uniform(max(lo, 0.005), hi, size=(count, 2)), axis=0)
+            for j in range(count):
+                template = by_level[level][j % 2]
+                sweep.append(
+                    PlannedRound(
+                        len(sweep),
+                        template.phase,
+                        level,
+                        template.tasks,
+                        template.duration_s,
+                        template.movement_s,
+                    )
                 )
-            )
-        ks = rng.uniform(max(lo, 0.005), hi, size=(n, 2))
+            ks = np.vstack([ks, block])
         loop = self._loop(sweep, {s: float(ks[0, j]) for j, s in enumerate(SIDES)}, self.seed + 1)
         data: dict[tuple[int, str], list[tuple[float, list[float]]]] = {}
         try:

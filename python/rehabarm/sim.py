@@ -123,6 +123,8 @@ def trace_path(ws: Workspace, inset_m: float, clockwise: bool) -> NDArray[np.flo
     inner = ws.polygon.buffer(-inset_m, join_style="round")
     if inner.is_empty or inner.geom_type != "Polygon":
         raise InputError(f"trace_inset_mm {inset_m * 1e3:g}: no path that far inside the workspace")
+    # a negative inset (a path outside the boundary) keeps the boundary's shape
+    inner = inner.simplify(1e-4)
     ring = orient(inner, sign=-1.0 if clockwise else 1.0).exterior
     return np.asarray(shapely.segmentize(ring, 0.01).coords)[:-1]
 
