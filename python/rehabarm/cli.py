@@ -398,14 +398,18 @@ def emulate(
 @app.command()
 def demo(
     out: Annotated[Path, typer.Option("--out", help="Output directory.")] = Path("out/demo"),
+    db: Annotated[
+        str,
+        typer.Option("--db", envvar="REHABARM_DB", help="Database URL (or env REHABARM_DB)."),
+    ] = "sqlite:///rehabarm.db",
     seed: SeedOpt = 0,
     samples: SamplesOpt = 1_000_000,
     as_json: JsonOpt = False,
 ) -> None:
-    """The main job on the embedded defaults: the paper's two subjects' workspaces."""
+    """The main job: the paper's two subjects through both experiments, stored and reported."""
     from rehabarm.demo import run_demo
 
-    summary = run_demo(out, seed=seed, samples=samples, progress=not as_json)
+    summary = run_demo(out, db=db, seed=seed, samples=samples, progress=not as_json)
     if as_json:
         typer.echo(json.dumps(summary))
 

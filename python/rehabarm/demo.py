@@ -1,79 +1,162 @@
 """``rehabarm demo``: the main job on the embedded defaults.
 
-At this stage of the project: the workspaces of the paper's two healthy subjects (1750 and
-1780 mm, the paper's 1765 +- 21 mm) on the default setup, saved as JSON, drawn as in Figure 3,
-and summarised. Later stages extend it to both experiments on the simulated robot.
+The paper's two healthy subjects (1750 and 1780 mm, its 1765 +- 21 mm) through both of its
+experiments on the simulated robot: experiment 1 learns eta from boundary traces, experiment 2
+(starting from the eta learned in experiment 1) sets the difficulty level k of four levels by
+the RBF networks and TOPSIS. Every session is stored (SQLite file by default), reported
+(one HTML report per session) and summarised: final eta and rounds to converge, k per level,
+the RMSE of the indicators and the paired t-tests of the hand force between the trials.
 """
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from rich.console import Console
 from rich.progress import Progress
 from rich.table import Table
 
-from rehabarm.plots import PAPER_TARGETS_MM, plot_workspaces, save
+from rehabarm.analysis import summary
+from rehabarm.plots import plot_workspaces, save
+from rehabarm.protocol import read_protocol
+from rehabarm.report import write_report
+from rehabarm.session import SessionRunner
 from rehabarm.setup import Setup
-from rehabarm.subject import SIDES, Subject
-from rehabarm.workspace import Workspace, build_workspace, save_workspaces
+from rehabarm.store import open_store
+from rehabarm.subject import Subject
+from rehabarm.workspace import Workspace, build_workspaces, save_workspaces
 
 __all__ = ["DEMO_HEIGHTS_MM", "run_demo"]
 
 DEMO_HEIGHTS_MM = (1750.0, 1780.0)
 
 
-def _summary(height_mm: float, spaces: dict[str, Workspace]) -> dict[str, Any]:
-    sides = {}
-    for side, ws in spaces.items():
-        targets = np.asarray(PAPER_TARGETS_MM[side]) * 1e-3
-        sides[side] = {
-            "area_mm2": round(ws.area_mm2, 1),
-            "centroid_mm": [round(v, 2) for v in ws.centroid_mm],
-            "vertices": len(ws.boundary_m),
-            "targets_inside": bool(ws.contains(targets).all()),
-        }
-    return {"height_mm": height_mm, "workspace": sides}
+def _subject_summary(
+    height_mm: float, first: dict[str, Any], second: dict[str, Any], reports: list[str]
+) -> dict[str, Any]:
+    return {
+        "height_mm": height_mm,
+        "eta_final": first["eta_final"],
+        "eta_rounds": first["eta_rounds"],
+        "k_per_level": second["k_per_level"],
+        "rmse": second["rmse"],
+        "ttest_p": second["ttest_p"],
+        "sessions": [first["session"], second["session"]],
+        "reports": reports,
+    }
 
 
 def run_demo(
-    out: Path, *, seed: int = 0, samples: int = 1_000_000, progress: bool = True
+    out: Path,
+    *,
+    db: str = "sqlite:///rehabarm.db",
+    seed: int = 0,
+    samples: int = 1_000_000,
+    progress: bool = True,
 ) -> dict[str, Any]:
-    """Build, save, draw and summarise the demo subjects' workspaces into `out`."""
+    """Run both experiments for both demo subjects, store, report and summarise them."""
+    began = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
     setup = Setup()
     console = Console(stderr=True, quiet=not progress)
-    all_spaces: list[dict[str, Workspace]] = []
-    subjects = []
-    with Progress(console=console, transient=True) as bar:
-        task = bar.add_task("workspaces", total=len(DEMO_HEIGHTS_MM) * len(SIDES))
-        for height in DEMO_HEIGHTS_MM:
-            subject = Subject(height_mm=height)
-            spaces: dict[str, Workspace] = {}
-            for side in SIDES:
-                spaces[side] = build_workspace(subject, setup, side, samples=samples, seed=seed)
-                bar.advance(task)
-            save_workspaces(spaces, out / f"workspace_{height:.0f}mm.json")
-            all_spaces.append(spaces)
-            subjects.append(_summary(height, spaces))
+    store = open_store(db)  # before anything runs: an unusable database fails here
+    experiments = [read_protocol("experiment1"), read_protocol("experiment2")]
+    total = sum(p.rounds for e in experiments for p in e.protocol.phases) * len(DEMO_HEIGHTS_MM)
+    subjects, all_spaces = [], []
+    timing = {"simulated_s": 0.0, "sessions_s": 0.0, "reports_s": 0.0}
+    try:
+        with Progress(console=console, transient=True) as bar:
+            task = bar.add_task("sessions", total=total)
+            for height in DEMO_HEIGHTS_MM:
+                subject = Subject(height_mm=height)
+                bar.update(task, description=f"{height:.0f} mm: workspace")
+                spaces: dict[str, Workspace] = build_workspaces(
+                    subject, setup, samples=samples, seed=seed
+                )
+                save_workspaces(spaces, out / f"workspace_{height:.0f}mm.json")
+                all_spaces.append(spaces)
+                eta0 = None
+                summaries, reports = [], []
+                for source in experiments:
+                    bar.update(task, description=f"{height:.0f} mm: {source.protocol.name}")
+                    t = time.perf_counter()
+                    result = SessionRunner(
+                        source.protocol,
+                        subject,
+                        setup,
+                        store=store,
+                        protocol_text=source.text,
+                        subject_name=f"demo-{height:.0f}mm",
+                        eta0=eta0,
+                        seed=seed,
+                        workspaces=spaces,
+                        progress=lambda done, n: bar.advance(task),
+                    ).run()
+                    timing["sessions_s"] += time.perf_counter() - t
+                    timing["simulated_s"] += result.simulated_s
+                    eta0 = result.eta_final
+                    sid = result.session_id
+                    info, rounds, events = store.session(sid), store.rounds(sid), store.events(sid)
+                    t = time.perf_counter()
+                    page = write_report(
+                        info,
+                        rounds,
+                        events,
+                        store.samples(sid),
+                        out / f"report_{height:.0f}mm_{source.protocol.name}",
+                    )
+                    timing["reports_s"] += time.perf_counter() - t
+                    reports.append(str(page))
+                    summaries.append(summary(info, rounds, events))
+                subjects.append(_subject_summary(height, summaries[0], summaries[1], reports))
+    finally:
+        store.close()
     figure = out / "workspaces.png"
     save(plot_workspaces(all_spaces, labels=[f"{h:.0f} mm" for h in DEMO_HEIGHTS_MM]), figure)
+    console.print(_table(subjects))
+    console.print(f"database: {db}\nreports: {out}/report_*/index.html")
+    timing["wall_s"] = time.perf_counter() - began
+    return {
+        "subjects": subjects,
+        "db": db,
+        "seed": seed,
+        "figure": str(figure),
+        "timing": {k: round(v, 2) for k, v in timing.items()},
+    }
 
-    table = Table(title="Workspaces at the handle height (device frame)")
-    for column in ("subject", "side", "area (cm²)", "centre (mm)", "targets inside"):
+
+def _fmt(value: Any, spec: str) -> str:
+    return "-" if value is None else format(value, spec)
+
+
+def _table(subjects: list[dict[str, Any]]) -> Table:
+    table = Table(title="The paper's experiments in silico (virtual healthy subjects)")
+    for column in (
+        "subject",
+        "side",
+        "eta final (rounds)",
+        "k per level",
+        "RMSE peak speed (mm/s)",
+        "RMSE smoothness",
+        "RMSE duration (s)",
+        "t-test p (min)",
+    ):
         table.add_column(column)
     for s in subjects:
-        for side, w in s["workspace"].items():
-            cx, cy = w["centroid_mm"]
+        rmse = s["rmse"] or {}
+        ps = [p for p in s["ttest_p"] or [] if p is not None]
+        for side in ("left", "right"):
+            ks = (s["k_per_level"] or {}).get(side) or []
             table.add_row(
                 f"{s['height_mm']:.0f} mm",
                 side,
-                f"{w['area_mm2'] / 100:.0f}",
-                f"[{cx:.0f}, {cy:.0f}]",
-                "yes" if w["targets_inside"] else "NO",
+                f"{_fmt(s['eta_final'][side], '.0f')} ({_fmt(s['eta_rounds'][side], 'd')})",
+                ", ".join(f"{k:.3f}" for k in ks),
+                _fmt(rmse.get("peak_speed_mm_s"), ".1f"),
+                _fmt(rmse.get("smoothness"), ".3f"),
+                _fmt(rmse.get("duration_s"), ".3f"),
+                _fmt(min(ps) if ps else None, ".2f"),
             )
-    console.print(table)
-    console.print(f"figure: {figure}\nworkspaces: {out}/workspace_*.json")
-    return {"subjects": subjects, "figure": str(figure), "seed": seed, "samples": samples}
+    return table

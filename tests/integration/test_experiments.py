@@ -1,0 +1,75 @@
+"""The paper's two experiments in silico, for its two virtual healthy subjects (issue 7).
+
+What the paper reports (NOTES.md, "The experiments") is the independent truth here: eta 400 ->
+530 / 560 within 8-10 rounds; k growing with the task's speed (Tables 1-2); RMSE over the 40
+rounds of experiment 2 of 26.24 / 22.41 mm/s, 0.06 / 0.04, 0.02 / 0.12 s.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from rehabarm import Setup, Subject, build_workspaces
+from rehabarm import analysis as A
+from rehabarm.protocol import read_protocol
+from rehabarm.session import SessionRunner
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module", params=[1750.0, 1780.0], ids=["1750mm", "1780mm"])
+def sessions(request):
+    subject = Subject(height_mm=request.param)
+    spaces = build_workspaces(subject, Setup(), samples=1_000_000, seed=0)
+    first = SessionRunner(
+        read_protocol("experiment1").protocol, subject, workspaces=spaces, seed=0
+    ).run()
+    second = SessionRunner(
+        read_protocol("experiment2").protocol,
+        subject,
+        workspaces=spaces,
+        seed=0,
+        eta0=first.eta_final,
+    ).run()
+    return subject, spaces, first, second
+
+
+def test_eta_converges_within_12_rounds_to_450_650(sessions):
+    _, _, first, _ = sessions
+    for side, (eta, rounds) in A.eta_convergence(first.rounds).items():
+        assert rounds is not None and rounds <= 12, (side, rounds)
+        assert 450.0 <= eta <= 650.0, (side, eta)
+
+
+def test_learned_k_grows_with_task_speed(sessions):
+    _, _, _, second = sessions
+    for side, ks in A.k_per_level(second.rounds).items():
+        assert len(ks) == 4
+        assert all(b > a for a, b in zip(ks, ks[1:], strict=False)), (side, ks)
+
+
+def test_rmse_within_twice_the_papers(sessions):
+    _, _, _, second = sessions
+    rmse = A.rmse([r for r in second.rounds if r.level is not None])
+    for key, paper in {"peak_speed_mm_s": 52.0, "smoothness": 0.12, "duration_s": 0.24}.items():
+        assert rmse[key] <= 2 * paper, (key, rmse[key], paper)
+
+
+def test_every_round_stays_inside_the_hard_wall_and_finishes(sessions):
+    _, _, first, second = sessions
+    for result in (first, second):
+        assert result.status == "finished"
+        assert all(r.status == "done" for r in result.rounds)
+        assert not [e for e in result.events if e.kind == "fault"]
+
+
+def test_same_seed_same_session(sessions):
+    subject, spaces, first, _ = sessions
+    again = SessionRunner(
+        read_protocol("experiment1").protocol, subject, workspaces=spaces, seed=0
+    ).run()
+    assert json.dumps([r.to_dict() for r in again.rounds]) == json.dumps(
+        [r.to_dict() for r in first.rounds]
+    )
