@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from pg import pg_server, store_url  # noqa: F401  (PostgreSQL for the storage tests)
+
 ARTIFACTS = Path(__file__).parent / "artifacts"
 REPO = Path(__file__).resolve().parents[1]
 

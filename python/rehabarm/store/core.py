@@ -1,0 +1,601 @@
+"""The session store: :func:`open_store` and :class:`Store`."""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as dt
+import hashlib
+import json
+import math
+import os
+import re
+import socket
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any, Literal
+
+import pyarrow as pa
+import sqlalchemy as sa
+
+from rehabarm.errors import InputError
+from rehabarm.records import TASKS, EventRecord, RoundRecord, SessionInfo, SideRound
+from rehabarm.store import connect
+from rehabarm.store.samples import SampleWriter, compact_round, read_chunks
+from rehabarm.store.schema import (
+    INDICATOR_COLUMNS,
+    events,
+    round_sides,
+    rounds,
+    sample_chunks,
+    sessions,
+    setups,
+    subjects,
+    to_document,
+)
+
+__all__ = ["ABORT_REASON", "Store", "config_hash", "open_store"]
+
+#: The reason given to a session whose process died while it ran.
+ABORT_REASON = "process ended without finishing the session"
+_PSEUDONYM = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
+_SIDE_FLOATS = ("mean_force_human_n", "mean_force_rep_n", "max_force_rep_n", "left_workspace_s")
+
+
+def open_store(
+    url: str | os.PathLike[str] = connect.DEFAULT_URL,
+    *,
+    create: bool = True,
+    min_free_mb: float = 200.0,
+    synchronous: connect.Synchronous = "full",
+    recover: bool = True,
+) -> Store:
+    """Open the session database at `url`, ready to write, or raise StoreError.
+
+    Parameters
+    ----------
+    url : str or path
+        ``sqlite:///PATH``, a bare path (SQLite), or ``postgresql+psycopg://USER@HOST/DB``.
+    create : bool
+        Create a missing SQLite file (False: StoreError instead).
+    min_free_mb : float
+        SQLite: refuse a disk with less free space than this [MB].
+    synchronous : {"full", "normal"}
+        SQLite's ``PRAGMA synchronous``: "full" survives power loss, "normal" only a crash of
+        the process (docs/guide/storage.md).
+    recover : bool
+        Mark the sessions that a dead process left "running" on this host as aborted.
+
+    Before anything is written, it connects, refuses a schema newer than this rehabarm,
+    upgrades an older one, and makes a probe write that it rolls back.
+    """
+    from rehabarm import __version__
+
+    parsed = connect.normalise_url(url)
+    shown = connect.display_url(parsed)
+    if parsed.get_backend_name() == "sqlite":
+        connect.check_sqlite_path(parsed, create=create, min_free_mb=min_free_mb)
+    engine = connect.create_engine(parsed, synchronous=synchronous)
+    try:
+        with connect.database_errors(shown, "opening the database", parsed.password):
+            immediate = engine.connect().execution_options(sqlite_begin="BEGIN IMMEDIATE")
+            with immediate as conn, conn.begin():
+                connect.migrate(conn, shown, __version__)
+            with engine.connect() as conn, conn.begin() as probe:
+                now = _utcnow()
+                conn.execute(
+                    sa.insert(subjects),
+                    {"pseudonym": "probe", "config": {}, "created_utc": now, "updated_utc": now},
+                )
+                probe.rollback()
+        store = Store(engine, shown, parsed.password)
+        if recover:
+            store.recover()
+    except BaseException:
+        engine.dispose()
+        raise
+    return store
+
+
+def config_hash(config: dict[str, Any]) -> str:
+    """SHA-256 of `config` as canonical JSON (sorted keys, no spaces)."""
+    text = json.dumps(to_document(config), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+class Store:
+    """A session database (made by :func:`open_store`); also a context manager."""
+
+    def __init__(self, engine: sa.Engine, shown: str, password: str | None = None) -> None:
+        self.engine = engine
+        self.url = shown  #: the URL as shown to people (password masked)
+        self._password = password
+        self._writers: dict[int, SampleWriter] = {}
+
+    # -- writing -------------------------------------------------------------------------
+
+    def ensure_subject(self, pseudonym: str, config: dict[str, Any]) -> int:
+        """The id of the subject `pseudonym` (created if new; its config updated if changed).
+
+        The pseudonym is a code such as ``S07``: letters, digits, ``_.-``, no spaces, so that
+        no name is stored. Each session keeps the config it ran with.
+        """
+        if not isinstance(pseudonym, str) or not _PSEUDONYM.fullmatch(pseudonym):
+            raise InputError(
+                f"pseudonym {pseudonym!r}: expected a code of 1-64 letters, digits, '_', '.', "
+                "'-' (no spaces: a pseudonym, never a name)"
+            )
+        _check_dict(config, "subject config")
+        doc = to_document(config, "subject config")
+        now = _utcnow()
+        with self._errors(f"storing subject {pseudonym}"), self.engine.begin() as conn:
+            row = conn.execute(
+                sa.select(subjects.c.id, subjects.c.config).where(subjects.c.pseudonym == pseudonym)
+            ).first()
+            if row is None:
+                return conn.execute(
+                    sa.insert(subjects).returning(subjects.c.id),
+                    {"pseudonym": pseudonym, "config": doc, "created_utc": now, "updated_utc": now},
+                ).scalar_one()
+            if to_document(row.config) != doc:
+                conn.execute(
+                    sa.update(subjects)
+                    .where(subjects.c.id == row.id)
+                    .values(config=doc, updated_utc=now)
+                )
+            return int(row.id)
+
+    def ensure_setup(self, config: dict[str, Any]) -> int:
+        """The id of the setup with this config (same config hash, same row)."""
+        _check_dict(config, "setup config")
+        digest = config_hash(config)
+        with self._errors("storing the setup"), self.engine.begin() as conn:
+            found = conn.execute(
+                sa.select(setups.c.id).where(setups.c.config_hash == digest)
+            ).scalar()
+            if found is not None:
+                return int(found)
+            return conn.execute(
+                sa.insert(setups).returning(setups.c.id),
+                {"config_hash": digest, "config": config, "created_utc": _utcnow()},
+            ).scalar_one()
+
+    def start_session(
+        self,
+        subject_id: int,
+        setup_id: int,
+        protocol_name: str,
+        protocol_text: str,
+        config: dict[str, Any],
+        software_version: str,
+        seed: int | None,
+    ) -> int:
+        """Record a new session as "running" (with this process's pid and host); its id."""
+        if not protocol_name or not isinstance(protocol_name, str):
+            raise InputError(f"protocol_name {protocol_name!r}: expected a non-empty name")
+        if not isinstance(protocol_text, str):
+            raise InputError("protocol_text: expected the protocol file's text")
+        _check_dict(config, "session config")
+        if seed is not None and not (isinstance(seed, int) and -(2**63) <= seed < 2**63):
+            raise InputError(f"seed {seed!r}: expected None or an integer of 64 bits")
+        pid = os.getpid()
+        with self._errors("starting a session"), self.engine.begin() as conn:
+            for table, key in ((subjects, subject_id), (setups, setup_id)):
+                if conn.execute(sa.select(table.c.id).where(table.c.id == key)).first() is None:
+                    raise InputError(f"{self.url}: no {table.name[:-1]} with id {key!r}")
+            return conn.execute(
+                sa.insert(sessions).returning(sessions.c.id),
+                {
+                    "subject_id": subject_id,
+                    "setup_id": setup_id,
+                    "protocol_name": protocol_name,
+                    "protocol_text": protocol_text,
+                    "config": config,
+                    "config_hash": config_hash(config),
+                    "software_version": software_version,
+                    "seed": seed,
+                    "status": "running",
+                    "reason": "",
+                    "started_utc": _utcnow(),
+                    "pid": pid,
+                    "hostname": socket.gethostname(),
+                    "process_start": _process_start(pid),
+                },
+            ).scalar_one()
+
+    def sample_writer(self, session_id: int, flush_interval_s: float = 0.05) -> SampleWriter:
+        """The writer of a running session's samples (one open writer per session)."""
+        self._running(session_id)
+        if session_id in self._writers:
+            raise InputError(f"session {session_id} already has an open sample writer")
+        writer = SampleWriter(self, session_id, flush_interval_s, self._forget)
+        self._writers[session_id] = writer
+        return writer
+
+    def finish_round(self, session_id: int, record: RoundRecord) -> None:
+        """Store a finished round (and commit the round's samples first); commits at once."""
+        _check_round(record)
+        self._running(session_id)
+        if session_id in self._writers:
+            self._writers[session_id].flush()
+        what = f"storing round {record.index} of session {session_id}"
+        with self._errors(what), self.engine.begin() as conn:
+            exists = conn.execute(
+                sa.select(rounds.c.id).where(
+                    rounds.c.session_id == session_id, rounds.c.round_index == record.index
+                )
+            ).first()
+            if exists is not None:
+                raise InputError(
+                    f"{self.url}: round {record.index} of session {session_id} is already stored"
+                )
+            round_id = conn.execute(
+                sa.insert(rounds).returning(rounds.c.id),
+                {
+                    "session_id": session_id,
+                    "round_index": record.index,
+                    "phase": record.phase,
+                    "task": record.task,
+                    "level": record.level,
+                    "started_s": record.started_s,
+                    "duration_s": record.duration_s,
+                    "status": record.status,
+                    "pretrain": record.pretrain,
+                },
+            ).scalar_one()
+            conn.execute(
+                sa.insert(round_sides),
+                [_side_row(round_id, side, s) for side, s in record.sides.items()],
+            )
+            compact_round(conn, session_id, record.index)
+
+    def add_event(self, session_id: int, event: EventRecord) -> None:
+        """Store an event of a running session; commits at once."""
+        if event.kind not in ("fault", "operator", "session"):
+            raise InputError(f"event kind {event.kind!r}: expected fault, operator or session")
+        _check_dict(event.values, "event values")
+        self._running(session_id)
+        with self._errors(f"storing an event of session {session_id}"), self.engine.begin() as conn:
+            self._insert_event(conn, session_id, event)
+
+    def finish_session(
+        self, session_id: int, status: Literal["finished", "aborted"], reason: str = ""
+    ) -> None:
+        """Close a running session as "finished" or "aborted" (with `reason`)."""
+        if status not in ("finished", "aborted"):
+            raise InputError(f"status {status!r}: expected 'finished' or 'aborted'")
+        self._running(session_id)
+        if session_id in self._writers:
+            self._writers[session_id].close()
+        with self._errors(f"finishing session {session_id}"), self.engine.begin() as conn:
+            conn.execute(
+                sa.update(sessions)
+                .where(sessions.c.id == session_id)
+                .values(status=status, reason=reason, finished_utc=_utcnow())
+            )
+
+    def recover(self) -> list[int]:
+        """Abort the sessions left "running" by a process of this host that no longer runs.
+
+        Each gets the reason :data:`ABORT_REASON` and a ``session``/``Aborted`` event; its
+        stored rounds and samples stay. Returns their ids.
+        """
+        host = socket.gethostname()
+        found = []
+        with self._errors("recovering sessions of ended processes"), self.engine.begin() as conn:
+            stale = conn.execute(
+                sa.select(sessions.c.id, sessions.c.pid, sessions.c.process_start).where(
+                    sessions.c.status == "running", sessions.c.hostname == host
+                )
+            ).all()
+            for row in stale:
+                if _alive(row.pid, row.process_start):
+                    continue
+                ends = [
+                    conn.execute(
+                        sa.select(sa.func.max(rounds.c.started_s + rounds.c.duration_s)).where(
+                            rounds.c.session_id == row.id
+                        )
+                    ).scalar(),
+                    conn.execute(
+                        sa.select(sa.func.max(events.c.time_s)).where(events.c.session_id == row.id)
+                    ).scalar(),
+                ]
+                last_round = conn.execute(
+                    sa.select(sample_chunks.c.round)
+                    .where(sample_chunks.c.session_id == row.id)
+                    .order_by(sample_chunks.c.seq.desc())
+                    .limit(1)
+                ).scalar()
+                values = {"pid": row.pid, "hostname": host, "detected_utc": _utcnow().isoformat()}
+                event = EventRecord(
+                    time_s=max((e for e in ends if e is not None), default=0.0),
+                    round=last_round,
+                    kind="session",
+                    cause="Aborted",
+                    values=values,
+                )
+                self._insert_event(conn, row.id, event)
+                conn.execute(
+                    sa.update(sessions)
+                    .where(sessions.c.id == row.id)
+                    .values(status="aborted", reason=ABORT_REASON)
+                )
+                found.append(row.id)
+        return found
+
+    # -- reading -------------------------------------------------------------------------
+
+    def sessions(self) -> list[SessionInfo]:
+        """Every stored session, oldest first."""
+        with self._errors("listing sessions"), self.engine.connect() as conn:
+            return [_session_info(r) for r in conn.execute(_session_query())]
+
+    def session(self, session_id: int) -> SessionInfo:
+        """One session; InputError if there is none with this id."""
+        with self._errors(f"reading session {session_id}"), self.engine.connect() as conn:
+            row = conn.execute(_session_query().where(sessions.c.id == session_id)).first()
+        if row is None:
+            raise InputError(f"{self.url}: no session with id {session_id}")
+        return _session_info(row)
+
+    def protocol_text(self, session_id: int) -> str:
+        """The full text of the protocol a session ran."""
+        self.session(session_id)
+        with self._errors(f"reading session {session_id}"), self.engine.connect() as conn:
+            return conn.execute(
+                sa.select(sessions.c.protocol_text).where(sessions.c.id == session_id)
+            ).scalar_one()
+
+    def rounds(self, session_id: int) -> list[RoundRecord]:
+        """The stored rounds of a session, by index."""
+        self.session(session_id)
+        with self._errors(f"reading rounds of session {session_id}"), self.engine.connect() as c:
+            found = c.execute(
+                sa.select(rounds)
+                .where(rounds.c.session_id == session_id)
+                .order_by(rounds.c.round_index)
+            ).all()
+            sides = c.execute(
+                sa.select(round_sides)
+                .join(rounds, rounds.c.id == round_sides.c.round_id)
+                .where(rounds.c.session_id == session_id)
+                .order_by(round_sides.c.round_id, round_sides.c.side)
+            ).all()
+        by_round: dict[int, dict[str, SideRound]] = {}
+        for s in sides:
+            by_round.setdefault(s.round_id, {})[s.side] = _side_record(s)
+        return [
+            RoundRecord(
+                index=r.round_index,
+                phase=r.phase,
+                task=r.task,
+                level=r.level,
+                started_s=_float(r.started_s),
+                duration_s=_float(r.duration_s),
+                status=r.status,
+                sides=by_round.get(r.id, {}),
+                pretrain=bool(r.pretrain),
+            )
+            for r in found
+        ]
+
+    def events(self, session_id: int) -> list[EventRecord]:
+        """The events of a session, in the order they were stored."""
+        self.session(session_id)
+        with self._errors(f"reading events of session {session_id}"), self.engine.connect() as c:
+            found = c.execute(
+                sa.select(events).where(events.c.session_id == session_id).order_by(events.c.id)
+            ).all()
+        return [
+            EventRecord(
+                time_s=_float(e.time_s),
+                round=e.round,
+                kind=e.kind,
+                cause=e.cause,
+                values=e.event_values,
+            )
+            for e in found
+        ]
+
+    def samples(self, session_id: int, round: int | None = None) -> pa.Table:
+        """The stored samples of a session (or of one round), in the order they were written."""
+        self.session(session_id)
+        with self._errors(f"reading samples of session {session_id}"), self.engine.connect() as c:
+            return read_chunks(c.execute(self._chunk_query(session_id, round)))
+
+    def iter_samples(self, session_id: int) -> Iterator[pa.Table]:
+        """The samples of a session chunk by chunk (for sessions too large for memory)."""
+        from rehabarm.store.samples import decode_chunk
+
+        self.session(session_id)
+        with self._errors(f"reading samples of session {session_id}"), self.engine.connect() as c:
+            result = c.execution_options(yield_per=16).execute(self._chunk_query(session_id))
+            for row in result:
+                yield decode_chunk(row.data)
+
+    def export(
+        self, session_id: int, out_dir: str | os.PathLike[str], format: str = "parquet"
+    ) -> list[Path]:
+        """Write a session's files to `out_dir` (docs/guide/storage.md); their paths."""
+        from rehabarm.store.export import export_session
+
+        return export_session(self, session_id, Path(out_dir), format)
+
+    def close(self) -> None:
+        """Flush and close the open sample writers, release the connections."""
+        try:
+            for writer in list(self._writers.values()):
+                writer.close()
+        finally:
+            self.engine.dispose()
+
+    def __enter__(self) -> Store:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"Store({self.url!r})"
+
+    # -- helpers -------------------------------------------------------------------------
+
+    @contextlib.contextmanager
+    def _errors(self, doing: str) -> Iterator[None]:
+        with connect.database_errors(self.url, doing, self._password):
+            yield
+
+    def _forget(self, writer: SampleWriter) -> None:
+        if self._writers.get(writer.session_id) is writer:
+            del self._writers[writer.session_id]
+
+    def _running(self, session_id: int) -> None:
+        info = self.session(session_id)
+        if info.status != "running":
+            raise InputError(f"{self.url}: session {session_id} is {info.status}, not running")
+
+    def _chunk_query(self, session_id: int, round: int | None = None) -> sa.Select[Any]:
+        query = sa.select(sample_chunks.c.data).where(sample_chunks.c.session_id == session_id)
+        if round is not None:
+            query = query.where(sample_chunks.c.round == round)
+        return query.order_by(sample_chunks.c.seq)
+
+    @staticmethod
+    def _insert_event(conn: sa.Connection, session_id: int, event: EventRecord) -> None:
+        conn.execute(
+            sa.insert(events),
+            {
+                "session_id": session_id,
+                "time_s": event.time_s,
+                "round": event.round,
+                "kind": event.kind,
+                "cause": event.cause,
+                "event_values": dict(event.values),
+                "recorded_utc": _utcnow(),
+            },
+        )
+
+
+def _utcnow() -> dt.datetime:
+    """Now in UTC, naive (both backends store it as is; read back as aware UTC)."""
+    return dt.datetime.now(dt.UTC).replace(tzinfo=None)
+
+
+def _aware(value: dt.datetime | None) -> dt.datetime | None:
+    return None if value is None else value.replace(tzinfo=dt.UTC)
+
+
+def _float(value: float | None) -> float:
+    return math.nan if value is None else float(value)
+
+
+def _check_dict(value: Any, what: str) -> None:
+    if not isinstance(value, dict):
+        raise InputError(f"{what}: expected a dict, got {type(value).__name__}")
+    to_document(value, what)
+
+
+def _check_round(record: RoundRecord) -> None:
+    if not isinstance(record, RoundRecord):
+        raise InputError(f"expected a RoundRecord, got {type(record).__name__}")
+    if record.task not in TASKS:
+        raise InputError(f"round {record.index}: task {record.task!r}: expected one of {TASKS}")
+    if record.status not in ("done", "faulted"):
+        raise InputError(f"round {record.index}: status {record.status!r}: expected done/faulted")
+    if not record.sides or set(record.sides) - {"left", "right"}:
+        raise InputError(
+            f"round {record.index}: sides {sorted(record.sides)}: expected 'left' and/or 'right'"
+        )
+    for side, s in record.sides.items():
+        for name in ("desired", "measured", "decision"):
+            value = getattr(s, name)
+            if value is not None:
+                _check_dict(value, f"round {record.index} {side} {name}")
+
+
+def _side_row(round_id: int, side: str, s: SideRound) -> dict[str, Any]:
+    row: dict[str, Any] = {
+        "round_id": round_id,
+        "side": side,
+        "k": s.k,
+        "eta_per_m2": s.eta_per_m2,
+        "deviation_m": s.deviation_m,
+        "desired": s.desired,
+        "measured": s.measured,
+        "decision": s.decision,
+        **{name: getattr(s, name) for name in _SIDE_FLOATS},
+    }
+    for which in ("desired", "measured"):
+        values = getattr(s, which) or {}
+        for key in INDICATOR_COLUMNS:
+            value = values.get(key)
+            row[f"{which}_{key}"] = value if isinstance(value, int | float) else None
+    return row
+
+
+def _side_record(s: sa.Row[Any]) -> SideRound:
+    return SideRound(
+        k=_float(s.k),
+        eta_per_m2=_float(s.eta_per_m2),
+        desired=s.desired,
+        measured=s.measured,
+        deviation_m=None if s.deviation_m is None else float(s.deviation_m),
+        decision=s.decision,
+        **{name: _float(getattr(s, name)) for name in _SIDE_FLOATS},
+    )
+
+
+def _session_query() -> sa.Select[Any]:
+    count = (
+        sa.select(sa.func.count(rounds.c.id))
+        .where(rounds.c.session_id == sessions.c.id)
+        .scalar_subquery()
+    )
+    return (
+        sa.select(sessions, subjects.c.pseudonym, count.label("round_count"))
+        .join(subjects, subjects.c.id == sessions.c.subject_id)
+        .order_by(sessions.c.id)
+    )
+
+
+def _session_info(r: sa.Row[Any]) -> SessionInfo:
+    return SessionInfo(
+        id=r.id,
+        subject=r.pseudonym,
+        protocol=r.protocol_name,
+        status=r.status,
+        started_at=_aware(r.started_utc),  # type: ignore[arg-type]
+        finished_at=_aware(r.finished_utc),
+        software_version=r.software_version,
+        seed=r.seed,
+        config=r.config,
+        reason=r.reason,
+        rounds=r.round_count,
+    )
+
+
+def _process_start(pid: int) -> int | None:
+    """The start time of process `pid` in clock ticks since boot (Linux), else None."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    return int(stat.rsplit(")", 1)[1].split()[19])
+
+
+def _alive(pid: int, started: int | None) -> bool:
+    """Whether the process `pid` that started at `started` still runs on this host."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        pass  # it exists, owned by another user
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return True  # no /proc: trust kill(0)
+    fields = stat.rsplit(")", 1)[1].split()
+    if fields[0] == "Z":  # a zombie has ended
+        return False
+    return started is None or int(fields[19]) == started
