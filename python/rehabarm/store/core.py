@@ -17,7 +17,7 @@ from typing import Any, Literal
 import pyarrow as pa
 import sqlalchemy as sa
 
-from rehabarm.errors import InputError
+from rehabarm.errors import InputError, StoreError
 from rehabarm.records import TASKS, EventRecord, RoundRecord, SessionInfo, SideRound
 from rehabarm.store import connect
 from rehabarm.store.samples import SampleWriter, compact_round, read_chunks
@@ -422,12 +422,19 @@ class Store:
         return export_session(self, session_id, Path(out_dir), format)
 
     def close(self) -> None:
-        """Flush and close the open sample writers, release the connections."""
-        try:
-            for writer in list(self._writers.values()):
+        """Flush and close the open sample writers, release the connections.
+
+        A writer whose rows cannot be committed raises its StoreError after all are closed.
+        """
+        failed: StoreError | None = None
+        for writer in list(self._writers.values()):
+            try:
                 writer.close()
-        finally:
-            self.engine.dispose()
+            except StoreError as exc:
+                failed = failed or exc
+        self.engine.dispose()
+        if failed is not None:
+            raise failed
 
     def __enter__(self) -> Store:
         return self
