@@ -432,3 +432,94 @@ def main(argv: list[str] | None = None) -> Any:
     except OSError as exc:
         _fail(f"{exc.filename or ''}: {exc.strerror}" if exc.strerror else str(exc), 1)
     return None
+
+
+# -- stored sessions (rehabarm.store) ---------------------------------------------------------
+# `rehabarm session ...` is a sub-app so that other commands on sessions (run) can join it.
+
+session_app = typer.Typer(
+    name="session",
+    help="Stored training sessions.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+)
+app.add_typer(session_app, name="session")
+
+DbOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--db",
+        help="Session database: sqlite:///PATH, a path, or postgresql+psycopg://USER@HOST/DB "
+        "(default: $REHABARM_DB, else sqlite:///rehabarm.db).",
+    ),
+]
+
+
+def database_url(db: str | None) -> str:
+    """The database of a command: --db, else $REHABARM_DB, else rehabarm.db here."""
+    import os
+
+    from rehabarm.store import DEFAULT_URL
+
+    return db or os.environ.get("REHABARM_DB") or DEFAULT_URL
+
+
+@session_app.command("list")
+def session_list(db: DbOpt = None, as_json: JsonOpt = False) -> None:
+    """List the stored sessions: id, subject, protocol, status, rounds, start (UTC)."""
+    from rehabarm.store import open_store
+
+    with open_store(database_url(db), create=False) as store:
+        infos = store.sessions()
+    if as_json:
+        typer.echo(
+            json.dumps(
+                [
+                    {
+                        "id": i.id,
+                        "subject": i.subject,
+                        "protocol": i.protocol,
+                        "status": i.status,
+                        "reason": i.reason,
+                        "rounds": i.rounds,
+                        "started_at": i.started_at.isoformat(),
+                        "finished_at": i.finished_at and i.finished_at.isoformat(),
+                        "software_version": i.software_version,
+                        "seed": i.seed,
+                    }
+                    for i in infos
+                ]
+            )
+        )
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table("id", "subject", "protocol", "status", "rounds", "started (UTC)")
+    for i in infos:  # the reason of an aborted session: --json
+        started = i.started_at.strftime("%Y-%m-%d %H:%M:%S")
+        table.add_row(str(i.id), i.subject, i.protocol, i.status, str(i.rounds), started)
+    Console(markup=False, highlight=False).print(table)
+
+
+@app.command("export")
+def export_session(
+    session: Annotated[int, typer.Argument(help="Id of the session (rehabarm session list).")],
+    file_format: Annotated[str, typer.Option("--format", help="parquet or csv.")],
+    db: DbOpt = None,
+    out: Annotated[
+        Path | None, typer.Option("--out", help="Output directory (default: session-ID).")
+    ] = None,
+) -> None:
+    """Export a stored session: session.json, rounds, events and samples (Parquet or CSV)."""
+    from rehabarm.store import open_store
+    from rehabarm.store.export import FORMATS
+
+    if file_format not in FORMATS:
+        raise InputError(f"--format {file_format!r}: expected one of {', '.join(FORMATS)}")
+    with open_store(database_url(db), create=False) as store:
+        paths = store.export(session, out or Path(f"session-{session}"), file_format)
+    for path in paths:
+        typer.echo(str(path))
