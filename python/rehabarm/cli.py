@@ -45,6 +45,24 @@ JsonOpt = Annotated[bool, typer.Option("--json", help="Print the result as JSON.
 D0Opt = Annotated[float, typer.Option("--d0-mm", help="Range of the field d0 [mm].")]
 ResolutionOpt = Annotated[float, typer.Option("--resolution-mm", help="Boundary grid cell [mm].")]
 
+DbOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--db",
+        help="Session database: sqlite:///PATH, a path, or postgresql+psycopg://USER@HOST/DB "
+        "(default: $REHABARM_DB, else sqlite:///rehabarm.db).",
+    ),
+]
+
+
+def database_url(db: str | None) -> str:
+    """The database of a command: --db, else $REHABARM_DB, else rehabarm.db here."""
+    import os
+
+    from rehabarm.store import DEFAULT_URL
+
+    return db or os.environ.get("REHABARM_DB") or DEFAULT_URL
+
 
 def load_subject(path: Path | None, height_mm: float | None) -> Subject:
     """The subject of a command: from `path`, with `height_mm` overriding its height."""
@@ -398,10 +416,7 @@ def emulate(
 @app.command()
 def demo(
     out: Annotated[Path, typer.Option("--out", help="Output directory.")] = Path("out/demo"),
-    db: Annotated[
-        str,
-        typer.Option("--db", envvar="REHABARM_DB", help="Database URL (or env REHABARM_DB)."),
-    ] = "sqlite:///rehabarm.db",
+    db: DbOpt = None,
     seed: SeedOpt = 0,
     samples: SamplesOpt = 1_000_000,
     as_json: JsonOpt = False,
@@ -409,7 +424,7 @@ def demo(
     """The main job: the paper's two subjects through both experiments, stored and reported."""
     from rehabarm.demo import run_demo
 
-    summary = run_demo(out, db=db, seed=seed, samples=samples, progress=not as_json)
+    summary = run_demo(out, db=database_url(db), seed=seed, samples=samples, progress=not as_json)
     if as_json:
         typer.echo(json.dumps(summary))
 
@@ -463,10 +478,7 @@ def report_command(store: Any, session_id: int, out_dir: Path) -> Path:
 @app.command("report")
 def report_cli(
     session: Annotated[int, typer.Argument(metavar="SESSION", help="Session id (as stored).")],
-    db: Annotated[
-        str,
-        typer.Option("--db", envvar="REHABARM_DB", help="Database URL (or env REHABARM_DB)."),
-    ] = "sqlite:///rehabarm.db",
+    db: DbOpt = None,
     out: Annotated[
         Path | None,
         typer.Option("--out", help="Output directory; default out/reports/session-ID."),
@@ -475,7 +487,7 @@ def report_cli(
     """Write a session's report: index.html and its figures, offline (Figures 6-10)."""
     from rehabarm.store import open_store  # type: ignore[import-not-found, unused-ignore]
 
-    store = open_store(db)
+    store = open_store(database_url(db), create=False)
     try:
         page = report_command(store, session, out or Path("out/reports") / f"session-{session}")
     finally:
@@ -483,3 +495,138 @@ def report_cli(
         if close is not None:
             close()
     typer.echo(f"report: {page}")
+
+
+# -- stored sessions (rehabarm.store) ---------------------------------------------------------
+# `rehabarm session ...` is a sub-app so that other commands on sessions (run) can join it.
+
+session_app = typer.Typer(
+    name="session",
+    help="Stored training sessions.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+)
+app.add_typer(session_app, name="session")
+
+
+@session_app.command("list")
+def session_list(db: DbOpt = None, as_json: JsonOpt = False) -> None:
+    """List the stored sessions: id, subject, protocol, status, rounds, start (UTC)."""
+    from rehabarm.store import open_store
+
+    with open_store(database_url(db), create=False) as store:
+        infos = store.sessions()
+    if as_json:
+        typer.echo(
+            json.dumps(
+                [
+                    {
+                        "id": i.id,
+                        "subject": i.subject,
+                        "protocol": i.protocol,
+                        "status": i.status,
+                        "reason": i.reason,
+                        "rounds": i.rounds,
+                        "started_at": i.started_at.isoformat(),
+                        "finished_at": i.finished_at and i.finished_at.isoformat(),
+                        "software_version": i.software_version,
+                        "seed": i.seed,
+                    }
+                    for i in infos
+                ]
+            )
+        )
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table("id", "subject", "protocol", "status", "rounds", "started (UTC)")
+    for i in infos:  # the reason of an aborted session: --json
+        started = i.started_at.strftime("%Y-%m-%d %H:%M:%S")
+        table.add_row(str(i.id), i.subject, i.protocol, i.status, str(i.rounds), started)
+    Console(markup=False, highlight=False).print(table)
+
+
+@app.command("export")
+def export_session(
+    session: Annotated[int, typer.Argument(help="Id of the session (rehabarm session list).")],
+    file_format: Annotated[str, typer.Option("--format", help="parquet or csv.")],
+    db: DbOpt = None,
+    out: Annotated[
+        Path | None, typer.Option("--out", help="Output directory (default: session-ID).")
+    ] = None,
+) -> None:
+    """Export a stored session: session.json, rounds, events and samples (Parquet or CSV)."""
+    from rehabarm.store import open_store
+    from rehabarm.store.export import FORMATS
+
+    if file_format not in FORMATS:
+        raise InputError(f"--format {file_format!r}: expected one of {', '.join(FORMATS)}")
+    with open_store(database_url(db), create=False) as store:
+        paths = store.export(session, out or Path(f"session-{session}"), file_format)
+    for path in paths:
+        typer.echo(str(path))
+
+
+@session_app.command("run")
+def session_run(
+    protocol: Annotated[
+        str, typer.Option("--protocol", help="Protocol TOML file, or a builtin: experiment1, 2.")
+    ],
+    subject_file: SubjectOpt = None,
+    height_mm: HeightOpt = None,
+    setup_file: SetupOpt = None,
+    device: Annotated[
+        str, typer.Option("--device", help="sim (the virtual subject), or udp://HOST:PORT.")
+    ] = "sim",
+    db: DbOpt = None,
+    seed: SeedOpt = 0,
+    fm_ue: Annotated[
+        float, typer.Option("--fm-ue", help="Fugl-Meyer UE score of the virtual subject [0-66].")
+    ] = 66.0,
+    eta0: Annotated[
+        float | None,
+        typer.Option("--eta0", help="Start eta [1/m^2], e.g. learned in an earlier session."),
+    ] = None,
+    name: Annotated[str, typer.Option("--name", help="The subject's pseudonym.")] = "",
+    as_json: JsonOpt = False,
+) -> None:
+    """Run a protocol for a subject on a device; every round is stored as it finishes."""
+    from rehabarm.protocol import read_protocol
+    from rehabarm.session import SessionRunner
+    from rehabarm.store import open_store
+
+    subject = load_subject(subject_file, height_mm)
+    setup = load_setup(setup_file)
+    source = read_protocol(protocol)
+    if not 0.0 <= fm_ue <= 66.0:
+        raise InputError(f"--fm-ue {fm_ue:g}: expected a Fugl-Meyer UE score in [0, 66]")
+    with open_store(database_url(db)) as store:  # before the robot moves
+        result = SessionRunner(
+            source.protocol,
+            subject,
+            setup,
+            device=device,
+            store=store,
+            protocol_text=source.text,
+            subject_name=name,
+            fm_ue=fm_ue,
+            eta0=None if eta0 is None else {s: eta0 for s in SIDES},
+            seed=seed,
+        ).run()
+    out = {
+        "session": result.session_id,
+        "status": result.status,
+        "rounds": len(result.rounds),
+        "eta_final": result.eta_final,
+        "simulated_s": round(result.simulated_s, 3),
+        "wall_s": round(result.wall_s, 3),
+    }
+    typer.echo(
+        json.dumps(out)
+        if as_json
+        else f"session {out['session']}: {out['status']}, "
+        f"{out['rounds']} rounds, eta {out['eta_final']}"
+    )

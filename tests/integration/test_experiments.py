@@ -7,12 +7,12 @@ rounds of experiment 2 of 26.24 / 22.41 mm/s, 0.06 / 0.04, 0.02 / 0.12 s.
 
 from __future__ import annotations
 
+import itertools
 import json
 
 import pytest
 
-from rehabarm import Setup, Subject, build_workspaces
-from rehabarm import analysis as A
+from rehabarm import Setup, Subject, analysis, build_workspaces
 from rehabarm.protocol import read_protocol
 from rehabarm.session import SessionRunner
 
@@ -38,21 +38,22 @@ def sessions(request):
 
 def test_eta_converges_within_12_rounds_to_450_650(sessions):
     _, _, first, _ = sessions
-    for side, (eta, rounds) in A.eta_convergence(first.rounds).items():
-        assert rounds is not None and rounds <= 12, (side, rounds)
+    for side, (eta, rounds) in analysis.eta_convergence(first.rounds).items():
+        assert rounds is not None, side
+        assert rounds <= 12, (side, rounds)
         assert 450.0 <= eta <= 650.0, (side, eta)
 
 
 def test_learned_k_grows_with_task_speed(sessions):
     _, _, _, second = sessions
-    for side, ks in A.k_per_level(second.rounds).items():
+    for side, ks in analysis.k_per_level(second.rounds).items():
         assert len(ks) == 4
-        assert all(b > a for a, b in zip(ks, ks[1:], strict=False)), (side, ks)
+        assert all(b > a for a, b in itertools.pairwise(ks)), (side, ks)
 
 
 def test_rmse_within_twice_the_papers(sessions):
     _, _, _, second = sessions
-    rmse = A.rmse([r for r in second.rounds if r.level is not None])
+    rmse = analysis.rmse([r for r in second.rounds if r.level is not None])
     for key, paper in {"peak_speed_mm_s": 52.0, "smoothness": 0.12, "duration_s": 0.24}.items():
         assert rmse[key] <= 2 * paper, (key, rmse[key], paper)
 
