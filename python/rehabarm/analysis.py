@@ -58,7 +58,9 @@ _RMSE_KEYS = {
 
 
 def _session(rounds: Iterable[RoundRecord]) -> list[RoundRecord]:
-    return sorted((r for r in rounds if not r.pretrain), key=lambda r: r.index)
+    """The session's own finished rounds, in order (no pre-training, no faulted attempt)."""
+    done = (r for r in rounds if not r.pretrain and r.status == "done")
+    return sorted(done, key=lambda r: r.index)
 
 
 def _sides(rounds: Sequence[RoundRecord]) -> list[str]:

@@ -181,6 +181,8 @@ class SessionRunner:
         self.keep_samples = keep_samples
         self.progress = progress
         self.rounds = plan_rounds(protocol, self.workspaces)
+        self._writer: Any = None
+        self._kept: list[pa.Table] = []
         lo = min(self.fm_ue.values())
         affected = [s for s in SIDES if self.fm_ue[s] == lo and self.fm_ue[s] < 66.0]
         self.affected_side = affected[0] if len(affected) == 1 else None
@@ -211,17 +213,31 @@ class SessionRunner:
         )
 
     @staticmethod
-    def _run_ticks(loop: ControlLoop, ticks: int) -> Columns:
+    def _run_ticks(
+        loop: ControlLoop, ticks: int, sink: Callable[[Columns], None] | None = None
+    ) -> Columns:
+        """Run `ticks` ticks: granted at once (stepped), or in real time, draining every
+        20 ms with a heartbeat. Each part goes to `sink` as it arrives (to the store: a crash
+        loses at most what the writer had not flushed)."""
         if loop.mode == "stepped":
-            return loop.advance(ticks)
+            rows = loop.advance(ticks)
+            if sink is not None:
+                sink(rows)
+            return rows
         parts: list[Columns] = []
         got, until = 0, time.monotonic() + ticks / loop.rate_hz + 1.0
         while got < ticks and time.monotonic() < until:
             time.sleep(0.02)
             loop.heartbeat()
             part = loop.drain()
+            if len(part["t_s"]) == 0:
+                continue
             got += len(part["t_s"])
             parts.append(part)
+            if sink is not None:
+                sink(part)
+        if not parts:
+            raise SessionError("the loop sent no telemetry: is the device talking?")
         return {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
 
     def _start(self, loop: ControlLoop) -> None:
@@ -243,38 +259,34 @@ class SessionRunner:
             self._pretrain(controllers, result)
         k = {s: self._initial_k(self.rounds[0], controllers, s) for s in SIDES}
         loop = self._loop(self.rounds, k, self.seed)
-        writer = self.store.sample_writer(session_id) if self.store is not None else None
-        kept: list[pa.Table] = []
-        t0 = 0.0
+        self._writer = self.store.sample_writer(session_id) if self.store is not None else None
+        self._kept = []
         try:
             self._start(loop)
             for planned in self.rounds:
-                record, table = self._round(loop, planned, learners, controllers, result, t0)
-                t0 += planned.duration_s
-                result.rounds.append(record)
-                if writer is not None:
-                    writer.append(planned.index, table)
-                    writer.flush()
-                    self.store.finish_round(session_id, record)
-                if self.keep_samples:
-                    kept.append(table)
+                self._play(loop, planned, learners, controllers, result)
                 if self.progress:
                     self.progress(planned.index + 1, len(self.rounds))
-        except SessionError as exc:
-            result.status, result.reason = "aborted", str(exc)
-            self._event(result, EventRecord(t0, None, "session", "Aborted", {"reason": str(exc)}))
+        except BaseException as exc:  # whatever stops it, the session is stored as aborted
+            reason = str(exc) if isinstance(exc, SessionError) else f"{type(exc).__name__}: {exc}"
+            result.status, result.reason = "aborted", reason
+            event = EventRecord(result.simulated_s, None, "session", "Aborted", {"reason": reason})
+            self._event(result, event)
+            if not isinstance(exc, SessionError):
+                raise
         finally:
             loop.close()
-            if writer is not None:
-                writer.close()
+            if self._writer is not None:
+                self._writer.close()
             if self.store is not None:
                 self.store.finish_session(session_id, result.status, result.reason)
         result.eta_final = {s: learners[s].eta_ for s in SIDES}
-        result.samples = pa.concat_tables(kept) if kept else None
+        result.samples = pa.concat_tables(self._kept) if self._kept else None
         result.wall_s = time.perf_counter() - began
-        result.simulated_s = t0
         if result.status == "aborted":
-            raise SessionError(f"session aborted: {result.reason}") from None
+            error = SessionError(f"session aborted: {result.reason}")
+            error.result = result  # type: ignore[attr-defined]
+            raise error from None
         return result
 
     def _open_store(self) -> int | None:
@@ -325,52 +337,87 @@ class SessionRunner:
         assert planned.phase.k is not None
         return float(planned.phase.k)
 
-    def _round(
+    def _play(
         self,
         loop: ControlLoop,
         planned: PlannedRound,
         learners: Mapping[str, EtaLearner],
         controllers: Mapping[tuple[int, str], DifficultyController],
         result: SessionResult,
-        t0: float,
-    ) -> tuple[RoundRecord, pa.Table]:
+    ) -> None:
+        """Run a planned round, once more after a fault; store each attempt as a round."""
         phase = planned.phase
         k = {s: self._initial_k(planned, controllers, s) for s in SIDES}
         eta = {s: learners[s].eta_ for s in SIDES}
         for attempt in (1, 2):
+            index = len(result.rounds)
+            t0 = result.simulated_s
             for side in SIDES:
                 loop.set_levels(side, k[side], eta[side])
             leader = self.protocol.coupling.leader_side(self.affected_side or "none")
             loop.set_coupling(leader if phase.is_mirror else None)
             loop.begin_round(planned.index)
-            rows = self._run_ticks(loop, round(planned.duration_s * loop.rate_hz))
+            rows = self._run_ticks(
+                loop, round(planned.duration_s * loop.rate_hz), self._sink(index)
+            )
+            result.simulated_s += planned.duration_s
             faults = loop.faults()
             if not faults:
-                break
+                sides = {
+                    s: self._side(rows, planned, s, k[s], eta[s], learners, controllers, result)
+                    for s in SIDES
+                }
+                self._finish(result, planned, index, t0, "done", sides)
+                return
             for f in faults:
                 values = {key: v for key, v in f.items() if key not in ("time_s", "cause")}
-                event = EventRecord(f["time_s"], planned.index, "fault", f["cause"], values)
-                self._event(result, event)
+                self._event(result, EventRecord(f["time_s"], index, "fault", f["cause"], values))
+            sides = {s: SideRound(k=k[s], eta_per_m2=eta[s]) for s in SIDES}
+            self._finish(result, planned, index, t0, "faulted", sides)
             if attempt == 2:
                 raise SessionError(
-                    f"round {planned.index} ({phase.name}) faulted twice: {faults[0]['cause']}"
+                    f"round {index} ({phase.name}) faulted twice: {faults[0]['cause']}"
                 )
             self._recover(loop, planned, faults[0]["cause"])
-        table = _table(rows, planned.index)
-        sides = {
-            s: self._side(rows, planned, s, k[s], eta[s], learners, controllers) for s in SIDES
-        }
+
+    def _sink(self, index: int) -> Callable[[Columns], None]:
+        """Where a round's samples go as they arrive: the store's writer, and memory."""
+        first: list[float] = []
+
+        def sink(part: Columns) -> None:
+            if not first:
+                first.append(float(part["t_s"][0]))
+            table = _table(part, index, first[0])
+            if self._writer is not None:
+                self._writer.append(index, table)
+            if self.keep_samples:
+                self._kept.append(table)
+
+        return sink
+
+    def _finish(
+        self,
+        result: SessionResult,
+        planned: PlannedRound,
+        index: int,
+        t0: float,
+        status: str,
+        sides: dict[str, SideRound],
+    ) -> None:
         record = RoundRecord(
-            index=planned.index,
-            phase=phase.name,
-            task=phase.task,
+            index=index,
+            phase=planned.phase.name,
+            task=planned.phase.task,
             level=planned.level,
             started_s=t0,
             duration_s=planned.duration_s,
-            status="done",
+            status=status,  # type: ignore[arg-type]
             sides=sides,
         )
-        return record, table
+        result.rounds.append(record)
+        if self.store is not None and result.session_id is not None:
+            self._writer.flush()
+            self.store.finish_round(result.session_id, record)
 
     def _recover(self, loop: ControlLoop, planned: PlannedRound, cause: str) -> None:
         try:
@@ -393,6 +440,7 @@ class SessionRunner:
         eta: float,
         learners: Mapping[str, EtaLearner],
         controllers: Mapping[tuple[int, str], DifficultyController],
+        result: SessionResult,
     ) -> SideRound:
         phase = planned.phase
         t = rows["t_s"] - rows["t_s"][0]
@@ -407,7 +455,28 @@ class SessionRunner:
         if phase.is_reach:
             want = self.protocol.desired(phase)
             assert want is not None
-            m = measure(t, p, self.protocol.indicators)
+            try:
+                m = measure(t, p, self.protocol.indicators)
+            except InputError as exc:  # the hand did not move: nothing to learn from
+                self._event(
+                    result,
+                    EventRecord(
+                        result.simulated_s,
+                        len(result.rounds),
+                        "session",
+                        "NoMovement",
+                        {"side": side, "why": str(exc)},
+                    ),
+                )
+                return SideRound(
+                    k=k,
+                    eta_per_m2=eta,
+                    desired={key: float(getattr(want, key)) for key in INDICATOR_KEYS},
+                    mean_force_human_n=float(f_h.mean()),
+                    mean_force_rep_n=float(f_rep.mean()),
+                    max_force_rep_n=float(f_rep.max()),
+                    left_workspace_s=outside_s,
+                )
             measured = m.to_dict()
             measured.update(
                 peak_speed_m_s=m.peak_speed_m_s, smoothness=m.smoothness, duration_s=m.duration_s
@@ -537,10 +606,11 @@ def _with_eta0(learner: EtaLearner, eta0: float) -> EtaLearner:
     )
 
 
-def _table(rows: Columns, round_index: int) -> pa.Table:
+def _table(rows: Columns, round_index: int, t_first: float) -> pa.Table:
+    """A part of a round's telemetry as a table of SAMPLE_SCHEMA (t_s from the round's first
+    sample)."""
     n = len(rows["t_s"])
-    t0 = rows["t_s"][0] if n else 0.0
-    columns = {"round": np.full(n, round_index, dtype=np.int32), "t_s": rows["t_s"] - t0}
+    columns = {"round": np.full(n, round_index, dtype=np.int32), "t_s": rows["t_s"] - t_first}
     for name in SAMPLE_SCHEMA.names[2:]:
         columns[name] = rows[name]
     return pa.table(columns, schema=SAMPLE_SCHEMA)

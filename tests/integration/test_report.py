@@ -177,6 +177,8 @@ def samples(rounds: list[RoundRecord], seed: int) -> pa.Table:
                 "fy_human_n": vy / sr.k + rng.normal(0.0, 0.2, n),
                 "fx_rep_n": -sign * bump,
                 "fy_rep_n": 0.3 * bump,
+                "fx_coupling_n": np.zeros(n),
+                "fy_coupling_n": np.zeros(n),
                 "vx_cmd_m_s": vx,
                 "vy_cmd_m_s": vy,
                 "k": np.full(n, sr.k),
@@ -375,6 +377,7 @@ def test_report_of_a_session_with_a_faulted_round(tmp_path: Path) -> None:
     rounds[34] = replace(hit, status="faulted", sides=broken)
     parsed, text = check_page(write_report(info(6, "experiment-2"), rounds, EVENTS, None, tmp_path))
     assert "1 faulted" in text
-    assert "Paired t-tests left out: round index 34 (level 3)" in text
+    # a faulted attempt is not one of the session's rounds: its level is a round short
+    assert "rounds per level: {0: 10, 1: 10, 2: 10, 3: 9}" in text
     assert set(parsed.images) == {"indicators.png", "level_forces.png"}
     assert len(analysis.reach_pairs(rounds)) == 78
