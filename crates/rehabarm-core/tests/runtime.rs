@@ -51,19 +51,24 @@ fn as_fast_as_possible_with_commands_and_telemetry() {
     handle.commands.push(LoopCommand::Start).unwrap();
     let mut received = 0u64;
     let mut moving = 0u64;
+    let mut first_moving = None;
     let deadline = Instant::now() + Duration::from_secs(20);
     while !(handle.finished() && handle.telemetry.is_empty()) && Instant::now() < deadline {
         while let Ok(s) = handle.telemetry.pop() {
             received += 1;
             if s.command_m_s[0][0] > 0.0 {
                 moving += 1;
+                first_moving.get_or_insert(received);
             }
         }
     }
     let report = handle.join().unwrap();
     assert_eq!(report.ticks, 2_000);
-    assert_eq!(received + report.dropped, 2_000);
-    assert!(moving > 1_900, "the handle moved in {moving} ticks");
+    assert_eq!(report.dropped, 0, "a ring of 65536 holds 2000 samples");
+    assert_eq!(received, 2_000);
+    // when Arm and Start arrive depends on the machine's load; from then on every tick moves
+    let first = first_moving.expect("the handle never moved");
+    assert_eq!(moving, received - first + 1, "a tick after the start did not move");
     assert!(report.refused.is_none(), "{:?}", report.refused);
     assert!(report.realtime.is_err(), "not asked for in simulation");
 }
