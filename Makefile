@@ -64,6 +64,7 @@ bench: install $(STAMPS)/bench-deps
 	$(PY) bench/bench_indicators.py
 	$(PY) bench/bench_difficulty.py
 	$(PY) bench/bench_tick.py
+	$(PY) bench/bench_demo.py
 
 clean:
 	rm -rf $(VENV) target out

@@ -65,7 +65,8 @@ def run_demo(
     experiments = [read_protocol("experiment1"), read_protocol("experiment2")]
     total = sum(p.rounds for e in experiments for p in e.protocol.phases) * len(DEMO_HEIGHTS_MM)
     subjects, all_spaces = [], []
-    timing = {"simulated_s": 0.0, "sessions_s": 0.0, "reports_s": 0.0}
+    timing = {"simulated_s": 0.0, "sessions_s": 0.0, "reports_s": 0.0, "loop_s": 0.0}
+    timing.update(store_s=0.0, pretrain_s=0.0)
     try:
         with Progress(console=console, transient=True) as bar:
             task = bar.add_task("sessions", total=total)
@@ -96,6 +97,8 @@ def run_demo(
                     ).run()
                     timing["sessions_s"] += time.perf_counter() - t
                     timing["simulated_s"] += result.simulated_s
+                    for key in ("loop_s", "store_s", "pretrain_s"):
+                        timing[key] += result.timing.get(key, 0.0)
                     eta0 = result.eta_final
                     sid = result.session_id
                     info, rounds, events = store.session(sid), store.rounds(sid), store.events(sid)

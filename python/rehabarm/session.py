@@ -21,7 +21,8 @@ protocol; rounds marked ``pretrain``), or from earlier rounds given by the calle
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -123,6 +124,8 @@ class SessionResult:
     eta_final: dict[str, float] = field(default_factory=dict)
     wall_s: float = 0.0
     simulated_s: float = 0.0
+    #: wall time [s] in the loop (simulation or robot), in the store, in pre-training
+    timing: dict[str, float] = field(default_factory=dict)
 
 
 class SessionRunner:
@@ -182,6 +185,7 @@ class SessionRunner:
         self.progress = progress
         self.rounds = plan_rounds(protocol, self.workspaces)
         self._writer: Any = None
+        self._timing: dict[str, float] = {}
         self._kept: list[pa.Table] = []
         lo = min(self.fm_ue.values())
         affected = [s for s in SIDES if self.fm_ue[s] == lo and self.fm_ue[s] < 66.0]
@@ -212,15 +216,23 @@ class SessionRunner:
             coupling=(p.coupling.stiffness_n_m, p.coupling.damping_ns_m, p.coupling.max_force_n),
         )
 
-    @staticmethod
+    @contextmanager
+    def _timed(self, key: str) -> Iterator[None]:
+        began = time.perf_counter()
+        try:
+            yield
+        finally:
+            self._timing[key] = self._timing.get(key, 0.0) + time.perf_counter() - began
+
     def _run_ticks(
-        loop: ControlLoop, ticks: int, sink: Callable[[Columns], None] | None = None
+        self, loop: ControlLoop, ticks: int, sink: Callable[[Columns], None] | None = None
     ) -> Columns:
         """Run `ticks` ticks: granted at once (stepped), or in real time, draining every
         20 ms with a heartbeat. Each part goes to `sink` as it arrives (to the store: a crash
         loses at most what the writer had not flushed)."""
         if loop.mode == "stepped":
-            rows = loop.advance(ticks)
+            with self._timed("loop_s"):
+                rows = loop.advance(ticks)
             if sink is not None:
                 sink(rows)
             return rows
@@ -228,8 +240,9 @@ class SessionRunner:
         got, until = 0, time.monotonic() + ticks / loop.rate_hz + 1.0
         while got < ticks and time.monotonic() < until:
             time.sleep(0.02)
-            loop.heartbeat()
-            part = loop.drain()
+            with self._timed("loop_s"):
+                loop.heartbeat()
+                part = loop.drain()
             if len(part["t_s"]) == 0:
                 continue
             got += len(part["t_s"])
@@ -255,8 +268,10 @@ class SessionRunner:
             learners[s] = _with_eta0(learners[s], self.eta0[s])
         controllers = self._controllers()
         result = SessionResult(rounds=[], events=[], status="finished", session_id=session_id)
+        self._timing = {}
         if self.pretrain and controllers and self.protocol.difficulty.pretrain_rounds:
-            self._pretrain(controllers, result)
+            with self._timed("pretrain_s"):
+                self._pretrain(controllers, result)
         k = {s: self._initial_k(self.rounds[0], controllers, s) for s in SIDES}
         loop = self._loop(self.rounds, k, self.seed)
         self._writer = self.store.sample_writer(session_id) if self.store is not None else None
@@ -283,6 +298,7 @@ class SessionRunner:
         result.eta_final = {s: learners[s].eta_ for s in SIDES}
         result.samples = pa.concat_tables(self._kept) if self._kept else None
         result.wall_s = time.perf_counter() - began
+        result.timing = {"wall_s": result.wall_s, **self._timing}
         if result.status == "aborted":
             error = SessionError(f"session aborted: {result.reason}")
             error.result = result  # type: ignore[attr-defined]
@@ -389,7 +405,8 @@ class SessionRunner:
                 first.append(float(part["t_s"][0]))
             table = _table(part, index, first[0])
             if self._writer is not None:
-                self._writer.append(index, table)
+                with self._timed("store_s"):
+                    self._writer.append(index, table)
             if self.keep_samples:
                 self._kept.append(table)
 
@@ -416,8 +433,9 @@ class SessionRunner:
         )
         result.rounds.append(record)
         if self.store is not None and result.session_id is not None:
-            self._writer.flush()
-            self.store.finish_round(result.session_id, record)
+            with self._timed("store_s"):
+                self._writer.flush()
+                self.store.finish_round(result.session_id, record)
 
     def _recover(self, loop: ControlLoop, planned: PlannedRound, cause: str) -> None:
         try:
@@ -562,7 +580,7 @@ class SessionRunner:
                 for j, side in enumerate(SIDES):
                     loop.set_levels(side, float(kk[j]), self.eta0[side])
                 loop.begin_round(planned.index)
-                rows = loop.advance(round(planned.duration_s * loop.rate_hz))
+                rows = self._run_ticks(loop, round(planned.duration_s * loop.rate_hz))
                 if loop.faults():
                     self._recover(loop, planned, "pre-training")
                     continue
