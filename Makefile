@@ -54,6 +54,8 @@ lint: $(STAMPS)/deps
 test: lint install
 	cargo test --workspace --quiet
 	cd tests && ../$(PY) -m mypy.stubtest rehabarm._core
+	@# PostgreSQL for the storage tests (tests/pg.py starts a private server); once
+	@command -v initdb >/dev/null || ls /usr/lib/postgresql/*/bin/initdb >/dev/null 2>&1 || { apt-get update -qq && apt-get install -y -qq postgresql; }
 	$(PY) -m pytest
 
 # cyclictest (Debian's rt-tests) is the peer of the loop's timing in bench/bench_tick.py
@@ -64,6 +66,8 @@ bench: install $(STAMPS)/bench-deps
 	$(PY) bench/bench_indicators.py
 	$(PY) bench/bench_difficulty.py
 	$(PY) bench/bench_tick.py
+	@command -v initdb >/dev/null || ls /usr/lib/postgresql/*/bin/initdb >/dev/null 2>&1 || { apt-get update -qq && apt-get install -y -qq postgresql; }
+	$(PY) bench/bench_store.py
 
 clean:
 	rm -rf $(VENV) target out

@@ -1,9 +1,10 @@
 """The 1 kHz samples in the database: chunks of Arrow IPC and the crash-safe writer.
 
 A chunk is one Arrow IPC stream (schema and one or more record batches), one row of
-``sample_chunks``. While a round runs, :class:`SampleWriter` commits a small chunk (LZ4) every
-``flush_interval_s`` of wall time; when the round is finished its chunks are merged into one
-(Zstandard, several times smaller) in the same transaction as the round's record.
+``sample_chunks``. While a round runs, :class:`SampleWriter` commits a small chunk
+(uncompressed) every ``flush_interval_s`` of wall time; when the round is finished its chunks
+are merged into one (Zstandard, several times smaller) in the same transaction as the round's
+record, so a crash leaves either the small chunks or the merged one, never neither.
 """
 
 from __future__ import annotations
@@ -27,9 +28,11 @@ if TYPE_CHECKING:
 
 __all__ = ["SampleWriter", "compact_round", "decode_chunk", "encode_chunk"]
 
-#: Compression of the live chunks (cheap) and of a finished round's merged chunk (small).
-LIVE_CODEC = "lz4" if pa.Codec.is_available("lz4") else None
-ROUND_CODEC = "zstd" if pa.Codec.is_available("zstd") else LIVE_CODEC
+#: Compression of the live chunks: none. On 50 rows LZ4 saved under 10 % of the bytes and
+#: doubled the writer's CPU time (bench/bench_store.py); the chunks live only until the round
+#: is finished and merged into one chunk compressed with Zstandard (LZ4 without zstd).
+LIVE_CODEC = None
+ROUND_CODEC = next((c for c in ("zstd", "lz4") if pa.Codec.is_available(c)), None)
 #: A writer commits at least every this many rows, whatever the interval (bounded memory).
 MAX_BUFFER_ROWS = 60_000
 
