@@ -15,8 +15,9 @@ each call, as it does in real time when the calls come every 50 ms.
   unreadable until closed).
 
 Before timing, each is read back and compared with what was written. Reported: CPU time per
-second of samples as % of one core (goal < 5 %), the wall time of one call, the size, and the
-time to read the 60 s back. Median of 3 runs. Run: ``make bench``.
+second of samples as % of one core (goal < 5 %), the wall time of one call, the bytes of
+samples per hour, the file after the 60 s, and the time to read the 60 s back. Median of 3
+runs. Run: ``make bench``.
 """
 
 from __future__ import annotations
@@ -87,11 +88,14 @@ def batches() -> list[pa.Table]:
 
 
 class Result:
-    def __init__(self, cpu_s: float, calls_ms: list[float], size_b: int, read_s: float) -> None:
+    def __init__(
+        self, cpu_s: float, calls_ms: list[float], size_b: int, read_s: float, file_b: int = -1
+    ) -> None:
         self.cpu_pct = 100 * cpu_s / SECONDS
         self.call_median_ms = statistics.median(calls_ms)
         self.call_p99_ms = float(np.percentile(calls_ms, 99))
         self.mb_per_hour = size_b / 1e6 * 3600 / SECONDS
+        self.file_mb = (size_b if file_b < 0 else file_b) / 1e6
         self.read_s = read_s
 
 
@@ -128,15 +132,24 @@ def rehabarm_writer(url: str, data: list[pa.Table], synchronous: str = "full") -
         read_s = time.perf_counter() - t0
         if not back.equals(pa.concat_tables(data)):
             raise SystemExit("rehabarm read back other samples than it wrote")
-        size = _size(store)
-    return Result(cpu, calls, size, read_s)
+        size, on_disk = _size(store)
+    return Result(cpu, calls, size, read_s, on_disk)
 
 
-def _size(store) -> int:  # type: ignore[no-untyped-def]
+def _size(store) -> tuple[int, int]:  # type: ignore[no-untyped-def]
+    """Bytes of the stored chunks, and on disk: the SQLite file and WAL, or the table.
+
+    The difference is space freed by merging a round's live chunks (SQLite's free pages,
+    PostgreSQL's dead rows until vacuum), reused by the next round: about one round's live
+    chunks, whatever the session's length.
+    """
     with store.engine.connect() as conn:
-        return int(
-            conn.exec_driver_sql("SELECT sum(length(data)) FROM sample_chunks").scalar() or 0
-        )
+        data = int(conn.exec_driver_sql("SELECT sum(length(data)) FROM sample_chunks").scalar())
+        if conn.dialect.name == "postgresql":
+            query = "SELECT pg_total_relation_size('sample_chunks')"
+            return data, int(conn.exec_driver_sql(query).scalar())
+    path = Path(store.engine.url.database)
+    return data, path.stat().st_size + _wal(path)
 
 
 def plain_sqlite(path: Path, data: list[pa.Table]) -> Result:
@@ -232,14 +245,17 @@ def main() -> None:
         f"{sqlite3.sqlite_version}, pyarrow {pa.__version__}, OPENBLAS_CORETYPE "
         f"{record['openblas_coretype']}; other processes used {other:.0%} of the CPU)"
     )
-    print(f"{'':44} {'CPU %':>7} {'call ms':>8} {'p99 ms':>7} {'MB/h':>7} {'read 60 s':>10}")
+    print(
+        f"{'':44} {'CPU %':>7} {'call ms':>8} {'p99 ms':>7} {'MB/h':>7} {'file MB':>8} "
+        f"{'read 60 s':>10}"
+    )
     for name, r in cases.items():
         if isinstance(r, str):
             print(f"{name:44} {r}")
             continue
         print(
             f"{name:44} {r.cpu_pct:7.2f} {r.call_median_ms:8.3f} {r.call_p99_ms:7.2f} "
-            f"{r.mb_per_hour:7.0f} {r.read_s * 1e3:8.1f} ms"
+            f"{r.mb_per_hour:7.0f} {r.file_mb:8.1f} {r.read_s * 1e3:8.1f} ms"
         )
     ours = cases["rehabarm, SQLite FULL"]
     assert isinstance(ours, Result)

@@ -129,7 +129,7 @@ def check_sqlite_path(url: URL, *, create: bool, min_free_mb: float) -> None:
     if free_mb < min_free_mb:
         raise StoreError(
             f"{shown}: only {free_mb:.1f} MB free in {parent}, less than the {min_free_mb:g} MB "
-            "asked for (a session at 1 kHz stores about 0.3 GB an hour): free disk space or "
+            "asked for (a session at 1 kHz stores about 0.2 GB an hour): free disk space or "
             "give another location"
         )
 

@@ -28,9 +28,10 @@ if TYPE_CHECKING:
 
 __all__ = ["SampleWriter", "compact_round", "decode_chunk", "encode_chunk"]
 
-#: Compression of the live chunks: none. On 50 rows LZ4 saved under 10 % of the bytes and
+#: Compression of the live chunks: none. On 50 rows LZ4 saved a quarter of the bytes and
 #: doubled the writer's CPU time (bench/bench_store.py); the chunks live only until the round
-#: is finished and merged into one chunk compressed with Zstandard (LZ4 without zstd).
+#: is finished and merged into one chunk compressed with Zstandard (LZ4 without zstd), 6 times
+#: smaller than its live chunks.
 LIVE_CODEC = None
 ROUND_CODEC = next((c for c in ("zstd", "lz4") if pa.Codec.is_available(c)), None)
 #: A writer commits at least every this many rows, whatever the interval (bounded memory).
