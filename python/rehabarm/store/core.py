@@ -3,10 +3,8 @@
 from __future__ import annotations
 
 import contextlib
-import datetime as dt
 import hashlib
 import json
-import math
 import os
 import re
 import socket
@@ -18,11 +16,10 @@ import pyarrow as pa
 import sqlalchemy as sa
 
 from rehabarm.errors import InputError, StoreError
-from rehabarm.records import TASKS, EventRecord, RoundRecord, SessionInfo, SideRound
-from rehabarm.store import connect
+from rehabarm.records import EventRecord, RoundRecord, SessionInfo, SideRound
+from rehabarm.store import connect, rows
 from rehabarm.store.samples import SampleWriter, compact_round, read_chunks
 from rehabarm.store.schema import (
-    INDICATOR_COLUMNS,
     events,
     round_sides,
     rounds,
@@ -38,7 +35,6 @@ __all__ = ["ABORT_REASON", "Store", "config_hash", "open_store"]
 #: The reason given to a session whose process died while it ran.
 ABORT_REASON = "process ended without finishing the session"
 _PSEUDONYM = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
-_SIDE_FLOATS = ("mean_force_human_n", "mean_force_rep_n", "max_force_rep_n", "left_workspace_s")
 
 
 def open_store(
@@ -81,7 +77,7 @@ def open_store(
             with immediate as conn, conn.begin():
                 connect.migrate(conn, shown, __version__)
             with engine.connect() as conn, conn.begin() as probe:
-                now = _utcnow()
+                now = rows.utcnow()
                 conn.execute(
                     sa.insert(subjects),
                     {"pseudonym": "probe", "config": {}, "created_utc": now, "updated_utc": now},
@@ -124,9 +120,9 @@ class Store:
                 f"pseudonym {pseudonym!r}: expected a code of 1-64 letters, digits, '_', '.', "
                 "'-' (no spaces: a pseudonym, never a name)"
             )
-        _check_dict(config, "subject config")
+        rows.check_dict(config, "subject config")
         doc = to_document(config, "subject config")
-        now = _utcnow()
+        now = rows.utcnow()
         with self._errors(f"storing subject {pseudonym}"), self.engine.begin() as conn:
             row = conn.execute(
                 sa.select(subjects.c.id, subjects.c.config).where(subjects.c.pseudonym == pseudonym)
@@ -146,7 +142,7 @@ class Store:
 
     def ensure_setup(self, config: dict[str, Any]) -> int:
         """The id of the setup with this config (same config hash, same row)."""
-        _check_dict(config, "setup config")
+        rows.check_dict(config, "setup config")
         digest = config_hash(config)
         with self._errors("storing the setup"), self.engine.begin() as conn:
             found = conn.execute(
@@ -156,7 +152,7 @@ class Store:
                 return int(found)
             return conn.execute(
                 sa.insert(setups).returning(setups.c.id),
-                {"config_hash": digest, "config": config, "created_utc": _utcnow()},
+                {"config_hash": digest, "config": config, "created_utc": rows.utcnow()},
             ).scalar_one()
 
     def start_session(
@@ -174,7 +170,7 @@ class Store:
             raise InputError(f"protocol_name {protocol_name!r}: expected a non-empty name")
         if not isinstance(protocol_text, str):
             raise InputError("protocol_text: expected the protocol file's text")
-        _check_dict(config, "session config")
+        rows.check_dict(config, "session config")
         if seed is not None and not (isinstance(seed, int) and -(2**63) <= seed < 2**63):
             raise InputError(f"seed {seed!r}: expected None or an integer of 64 bits")
         pid = os.getpid()
@@ -195,10 +191,10 @@ class Store:
                     "seed": seed,
                     "status": "running",
                     "reason": "",
-                    "started_utc": _utcnow(),
+                    "started_utc": rows.utcnow(),
                     "pid": pid,
                     "hostname": socket.gethostname(),
-                    "process_start": _process_start(pid),
+                    "process_start": rows.process_start(pid),
                 },
             ).scalar_one()
 
@@ -213,7 +209,7 @@ class Store:
 
     def finish_round(self, session_id: int, record: RoundRecord) -> None:
         """Store a finished round (and commit the round's samples first); commits at once."""
-        _check_round(record)
+        rows.check_round(record)
         self._running(session_id)
         if session_id in self._writers:
             self._writers[session_id].flush()
@@ -244,7 +240,7 @@ class Store:
             ).scalar_one()
             conn.execute(
                 sa.insert(round_sides),
-                [_side_row(round_id, side, s) for side, s in record.sides.items()],
+                [rows.side_row(round_id, side, s) for side, s in record.sides.items()],
             )
             compact_round(conn, session_id, record.index)
 
@@ -252,7 +248,7 @@ class Store:
         """Store an event of a running session; commits at once."""
         if event.kind not in ("fault", "operator", "session"):
             raise InputError(f"event kind {event.kind!r}: expected fault, operator or session")
-        _check_dict(event.values, "event values")
+        rows.check_dict(event.values, "event values")
         self._running(session_id)
         with self._errors(f"storing an event of session {session_id}"), self.engine.begin() as conn:
             self._insert_event(conn, session_id, event)
@@ -270,7 +266,7 @@ class Store:
             conn.execute(
                 sa.update(sessions)
                 .where(sessions.c.id == session_id)
-                .values(status=status, reason=reason, finished_utc=_utcnow())
+                .values(status=status, reason=reason, finished_utc=rows.utcnow())
             )
 
     def recover(self) -> list[int]:
@@ -288,32 +284,9 @@ class Store:
                 )
             ).all()
             for row in stale:
-                if _alive(row.pid, row.process_start):
+                if rows.alive(row.pid, row.process_start):
                     continue
-                ends = [
-                    conn.execute(
-                        sa.select(sa.func.max(rounds.c.started_s + rounds.c.duration_s)).where(
-                            rounds.c.session_id == row.id
-                        )
-                    ).scalar(),
-                    conn.execute(
-                        sa.select(sa.func.max(events.c.time_s)).where(events.c.session_id == row.id)
-                    ).scalar(),
-                ]
-                last_round = conn.execute(
-                    sa.select(sample_chunks.c.round)
-                    .where(sample_chunks.c.session_id == row.id)
-                    .order_by(sample_chunks.c.seq.desc())
-                    .limit(1)
-                ).scalar()
-                values = {"pid": row.pid, "hostname": host, "detected_utc": _utcnow().isoformat()}
-                event = EventRecord(
-                    time_s=max((e for e in ends if e is not None), default=0.0),
-                    round=last_round,
-                    kind="session",
-                    cause="Aborted",
-                    values=values,
-                )
+                event = rows.abort_event(conn, row.id, row.pid, host)
                 self._insert_event(conn, row.id, event)
                 conn.execute(
                     sa.update(sessions)
@@ -328,15 +301,15 @@ class Store:
     def sessions(self) -> list[SessionInfo]:
         """Every stored session, oldest first."""
         with self._errors("listing sessions"), self.engine.connect() as conn:
-            return [_session_info(r) for r in conn.execute(_session_query())]
+            return [rows.session_info(r) for r in conn.execute(rows.session_query())]
 
     def session(self, session_id: int) -> SessionInfo:
         """One session; InputError if there is none with this id."""
         with self._errors(f"reading session {session_id}"), self.engine.connect() as conn:
-            row = conn.execute(_session_query().where(sessions.c.id == session_id)).first()
+            row = conn.execute(rows.session_query().where(sessions.c.id == session_id)).first()
         if row is None:
             raise InputError(f"{self.url}: no session with id {session_id}")
-        return _session_info(row)
+        return rows.session_info(row)
 
     def protocol_text(self, session_id: int) -> str:
         """The full text of the protocol a session ran."""
@@ -363,15 +336,15 @@ class Store:
             ).all()
         by_round: dict[int, dict[str, SideRound]] = {}
         for s in sides:
-            by_round.setdefault(s.round_id, {})[s.side] = _side_record(s)
+            by_round.setdefault(s.round_id, {})[s.side] = rows.side_record(s)
         return [
             RoundRecord(
                 index=r.round_index,
                 phase=r.phase,
                 task=r.task,
                 level=r.level,
-                started_s=_float(r.started_s),
-                duration_s=_float(r.duration_s),
+                started_s=rows.as_float(r.started_s),
+                duration_s=rows.as_float(r.duration_s),
                 status=r.status,
                 sides=by_round.get(r.id, {}),
                 pretrain=bool(r.pretrain),
@@ -388,7 +361,7 @@ class Store:
             ).all()
         return [
             EventRecord(
-                time_s=_float(e.time_s),
+                time_s=rows.as_float(e.time_s),
                 round=e.round,
                 kind=e.kind,
                 cause=e.cause,
@@ -478,131 +451,6 @@ class Store:
                 "kind": event.kind,
                 "cause": event.cause,
                 "event_values": dict(event.values),
-                "recorded_utc": _utcnow(),
+                "recorded_utc": rows.utcnow(),
             },
         )
-
-
-def _utcnow() -> dt.datetime:
-    """Now in UTC, naive (both backends store it as is; read back as aware UTC)."""
-    return dt.datetime.now(dt.UTC).replace(tzinfo=None)
-
-
-def _aware(value: dt.datetime | None) -> dt.datetime | None:
-    return None if value is None else value.replace(tzinfo=dt.UTC)
-
-
-def _float(value: float | None) -> float:
-    return math.nan if value is None else float(value)
-
-
-def _check_dict(value: Any, what: str) -> None:
-    if not isinstance(value, dict):
-        raise InputError(f"{what}: expected a dict, got {type(value).__name__}")
-    to_document(value, what)
-
-
-def _check_round(record: RoundRecord) -> None:
-    if not isinstance(record, RoundRecord):
-        raise InputError(f"expected a RoundRecord, got {type(record).__name__}")
-    if record.task not in TASKS:
-        raise InputError(f"round {record.index}: task {record.task!r}: expected one of {TASKS}")
-    if record.status not in ("done", "faulted"):
-        raise InputError(f"round {record.index}: status {record.status!r}: expected done/faulted")
-    if not record.sides or set(record.sides) - {"left", "right"}:
-        raise InputError(
-            f"round {record.index}: sides {sorted(record.sides)}: expected 'left' and/or 'right'"
-        )
-    for side, s in record.sides.items():
-        for name in ("desired", "measured", "decision"):
-            value = getattr(s, name)
-            if value is not None:
-                _check_dict(value, f"round {record.index} {side} {name}")
-
-
-def _side_row(round_id: int, side: str, s: SideRound) -> dict[str, Any]:
-    row: dict[str, Any] = {
-        "round_id": round_id,
-        "side": side,
-        "k": s.k,
-        "eta_per_m2": s.eta_per_m2,
-        "deviation_m": s.deviation_m,
-        "desired": s.desired,
-        "measured": s.measured,
-        "decision": s.decision,
-        **{name: getattr(s, name) for name in _SIDE_FLOATS},
-    }
-    for which in ("desired", "measured"):
-        values = getattr(s, which) or {}
-        for key in INDICATOR_COLUMNS:
-            value = values.get(key)
-            row[f"{which}_{key}"] = value if isinstance(value, int | float) else None
-    return row
-
-
-def _side_record(s: sa.Row[Any]) -> SideRound:
-    return SideRound(
-        k=_float(s.k),
-        eta_per_m2=_float(s.eta_per_m2),
-        desired=s.desired,
-        measured=s.measured,
-        deviation_m=None if s.deviation_m is None else float(s.deviation_m),
-        decision=s.decision,
-        **{name: _float(getattr(s, name)) for name in _SIDE_FLOATS},
-    )
-
-
-def _session_query() -> sa.Select[Any]:
-    count = (
-        sa.select(sa.func.count(rounds.c.id))
-        .where(rounds.c.session_id == sessions.c.id)
-        .scalar_subquery()
-    )
-    return (
-        sa.select(sessions, subjects.c.pseudonym, count.label("round_count"))
-        .join(subjects, subjects.c.id == sessions.c.subject_id)
-        .order_by(sessions.c.id)
-    )
-
-
-def _session_info(r: sa.Row[Any]) -> SessionInfo:
-    return SessionInfo(
-        id=r.id,
-        subject=r.pseudonym,
-        protocol=r.protocol_name,
-        status=r.status,
-        started_at=_aware(r.started_utc),  # type: ignore[arg-type]
-        finished_at=_aware(r.finished_utc),
-        software_version=r.software_version,
-        seed=r.seed,
-        config=r.config,
-        reason=r.reason,
-        rounds=r.round_count,
-    )
-
-
-def _process_start(pid: int) -> int | None:
-    """The start time of process `pid` in clock ticks since boot (Linux), else None."""
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return None
-    return int(stat.rsplit(")", 1)[1].split()[19])
-
-
-def _alive(pid: int, started: int | None) -> bool:
-    """Whether the process `pid` that started at `started` still runs on this host."""
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        pass  # it exists, owned by another user
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return True  # no /proc: trust kill(0)
-    fields = stat.rsplit(")", 1)[1].split()
-    if fields[0] == "Z":  # a zombie has ended
-        return False
-    return started is None or int(fields[19]) == started
