@@ -61,13 +61,13 @@ test: lint install
 # cyclictest (Debian's rt-tests) is the peer of the loop's timing in bench/bench_tick.py
 bench: install $(STAMPS)/bench-deps
 	@command -v cyclictest >/dev/null || { apt-get update -qq && apt-get install -y -qq rt-tests; }
+	@command -v initdb >/dev/null || ls /usr/lib/postgresql/*/bin/initdb >/dev/null 2>&1 || { apt-get update -qq && apt-get install -y -qq postgresql; }
+	$(PY) bench/bench_store.py
 	$(PY) bench/bench_workspace.py
 	$(PY) bench/bench_field.py
 	$(PY) bench/bench_indicators.py
 	$(PY) bench/bench_difficulty.py
 	$(PY) bench/bench_tick.py
-	@command -v initdb >/dev/null || ls /usr/lib/postgresql/*/bin/initdb >/dev/null 2>&1 || { apt-get update -qq && apt-get install -y -qq postgresql; }
-	$(PY) bench/bench_store.py
 
 clean:
 	rm -rf $(VENV) target out
