@@ -3,11 +3,13 @@
 
 mod common;
 
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use common::TestRobot;
 use rehabarm_core::{
-    spawn, Controller, FaultCause, LoopCommand, LoopConfig, PeriodStats, SafetyLimits,
+    spawn, Controller, CoreError, Device, DeviceCommand, DeviceSample, FaultCause, LoopCommand,
+    LoopConfig, LoopHandle, LoopReply, PeriodStats, SafetyLimits, SafetyState,
 };
 
 fn controller() -> Controller {
@@ -120,4 +122,208 @@ fn shutdown_ends_the_loop_and_bad_rates_are_refused() {
         ..LoopConfig::default()
     };
     assert!(spawn(controller(), TestRobot::new(), bad).is_err());
+}
+
+/// The test robot, telling the test what it was last told (it lives in the loop thread).
+struct Logged {
+    robot: TestRobot,
+    log: Arc<Mutex<WriteLog>>,
+}
+
+#[derive(Default)]
+struct WriteLog {
+    writes: u64,
+    moving: u64,
+    last_hold: Option<bool>,
+}
+
+impl Device for Logged {
+    fn read(&mut self, now_s: f64) -> Result<Option<DeviceSample>, CoreError> {
+        self.robot.read(now_s)
+    }
+
+    fn write(&mut self, command: &DeviceCommand) -> Result<(), CoreError> {
+        let mut log = self.log.lock().unwrap();
+        log.writes += 1;
+        if !command.hold {
+            log.moving += 1;
+        }
+        log.last_hold = Some(command.hold);
+        self.robot.write(command)
+    }
+}
+
+fn reply(handle: &mut LoopHandle) -> LoopReply {
+    let deadline = Instant::now() + Duration::from_secs(5);
+    loop {
+        if let Ok(r) = handle.replies.pop() {
+            return r;
+        }
+        assert!(Instant::now() < deadline, "no answer within 5 s");
+        std::thread::sleep(Duration::from_micros(100));
+    }
+}
+
+#[test]
+fn stepped_runs_exactly_the_granted_ticks_and_never_drops() {
+    // a session timeout of 50 ms of loop time: only the grants keep the supervisor fed
+    let limits = SafetyLimits {
+        session_timeout_s: 0.05,
+        ..common::limits()
+    };
+    let log = Arc::new(Mutex::new(WriteLog::default()));
+    let mut robot = TestRobot::new();
+    robot.force[0] = [1.0, 0.5, 0.0]; // under the small-force check, enough to move
+    let device = Logged {
+        robot,
+        log: Arc::clone(&log),
+    };
+    let config = LoopConfig {
+        as_fast_as_possible: true,
+        stepped: true,
+        telemetry_capacity: 16, // the smallest ring, drained slowly below
+        ..LoopConfig::default()
+    };
+    let mut handle = spawn(common::controller(limits, 0.5, 0.05), device, config).unwrap();
+    std::thread::sleep(Duration::from_millis(50));
+    assert_eq!(handle.telemetry.slots(), 0, "a tick without a grant");
+    assert_eq!(log.lock().unwrap().writes, 0);
+    // answered in order, each with the state after it
+    handle.commands.push(LoopCommand::Start).unwrap();
+    handle.wake();
+    let early = reply(&mut handle);
+    assert!(
+        matches!(
+            early,
+            Err(CoreError::Refused {
+                command: "start",
+                state: "idle",
+                ..
+            })
+        ),
+        "{early:?}"
+    );
+    // one tick, for a first sample (arming needs one)
+    handle
+        .commands
+        .push(LoopCommand::Grant { ticks: 1 })
+        .unwrap();
+    handle.wake();
+    let deadline = Instant::now() + Duration::from_secs(5);
+    let first = loop {
+        if let Ok(s) = handle.telemetry.pop() {
+            break s;
+        }
+        assert!(Instant::now() < deadline, "no tick for a grant");
+        std::thread::yield_now();
+    };
+    assert_eq!(first.state, SafetyState::Idle);
+    handle.commands.push(LoopCommand::Arm).unwrap();
+    handle.commands.push(LoopCommand::Start).unwrap();
+    handle.wake();
+    assert_eq!(reply(&mut handle), Ok(SafetyState::Ready));
+    assert_eq!(reply(&mut handle), Ok(SafetyState::Running));
+    assert!(handle.replies.is_empty());
+    // 3000 ticks in uneven grants, read slowly through a ring of 16
+    let grants = [1u64, 999, 7, 1500, 493];
+    let granted: u64 = 1 + grants.iter().sum::<u64>();
+    let mut times = vec![first.time_s];
+    for g in grants {
+        handle
+            .commands
+            .push(LoopCommand::Grant { ticks: g })
+            .unwrap();
+        handle.wake();
+        let wanted = times.len() + g as usize;
+        let deadline = Instant::now() + Duration::from_secs(30);
+        while times.len() < wanted {
+            if let Ok(s) = handle.telemetry.pop() {
+                assert_ne!(s.state, SafetyState::Fault, "fault at {}", s.time_s);
+                times.push(s.time_s);
+                if times.len() % 97 == 0 {
+                    std::thread::sleep(Duration::from_millis(1)); // a slow reader
+                }
+            } else {
+                assert!(Instant::now() < deadline, "only {} samples", times.len());
+                std::thread::yield_now();
+            }
+        }
+    }
+    // nothing beyond the grants, even when waited for
+    std::thread::sleep(Duration::from_millis(50));
+    assert!(handle.telemetry.pop().is_err(), "a tick beyond the grants");
+    assert_eq!(times.len() as u64, granted);
+    // the loop's clock: tick i at i periods, none skipped
+    for (i, t) in times.iter().enumerate() {
+        assert_eq!(*t, i as f64 * 0.001);
+    }
+    assert!(log.lock().unwrap().moving > 2_900, "the handle was driven");
+    handle.commands.push(LoopCommand::Shutdown).unwrap();
+    handle.wake();
+    let report = handle.join().unwrap();
+    assert_eq!(report.ticks, granted);
+    assert_eq!(report.dropped, 0);
+    let log = log.lock().unwrap();
+    // one write a tick, then the hold written when the loop ended
+    assert_eq!(log.writes, granted + 1);
+    assert_eq!(log.last_hold, Some(true));
+}
+
+#[test]
+fn stepped_only_with_as_fast_as_possible() {
+    let config = LoopConfig {
+        stepped: true,
+        ..LoopConfig::default()
+    };
+    assert!(matches!(
+        spawn(controller(), TestRobot::new(), config),
+        Err(CoreError::InvalidParameter {
+            name: "stepped",
+            ..
+        })
+    ));
+}
+
+#[test]
+fn real_time_for_300_ms_keeps_the_period_and_records_the_lateness() {
+    let mut handle = spawn(controller(), TestRobot::new(), LoopConfig::default()).unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    handle.commands.push(LoopCommand::Shutdown).unwrap();
+    let mut received = 0u64;
+    while !handle.finished() {
+        while handle.telemetry.pop().is_ok() {
+            received += 1;
+        }
+    }
+    while handle.telemetry.pop().is_ok() {
+        received += 1;
+    }
+    let report = handle.join().unwrap();
+    // the VM is shared with other sessions: 10 % on the median, nothing on the tail
+    let median = report.periods.quantile_s(0.5);
+    assert!((median - 0.001).abs() <= 0.0001, "median period {median} s");
+    assert!(
+        (240..=330).contains(&report.ticks),
+        "{} ticks in 300 ms",
+        report.ticks
+    );
+    assert_eq!(received + report.dropped, report.ticks);
+    // one wake-up a tick that slept (an overrun sleeps not), each late by less than a period
+    let lateness = &report.lateness;
+    assert!(lateness.count() > 0 && lateness.count() < report.ticks);
+    assert!(
+        lateness.quantile_s(0.5) < 0.001,
+        "{:?}",
+        lateness.quantile_s(0.5)
+    );
+    println!(
+        "300 ms at 1 kHz: median period {:.1} us, p99 {:.1} us, lateness median {:.1} us, \
+         p99 {:.1} us, max {:.1} us; FIFO priority {:?}",
+        median * 1e6,
+        report.periods.quantile_s(0.99) * 1e6,
+        lateness.quantile_s(0.5) * 1e6,
+        lateness.quantile_s(0.99) * 1e6,
+        lateness.max_s() * 1e6,
+        report.realtime
+    );
 }
