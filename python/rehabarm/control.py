@@ -190,6 +190,7 @@ class ControlLoop:
             start = np.asarray(start_m, dtype=float).reshape(2, 3).tolist()
         self.mode = mode
         self.rate_hz = float(rate_hz)
+        self._asked_priority = bool(realtime_priority)
         self._loop = _core.ControlLoop(
             bench["boundaries"],
             bench["references"],
@@ -260,7 +261,8 @@ class ControlLoop:
         raw = self._loop.close()
         if raw is not None:
             self.report_ = LoopReport.from_core(raw)
-            if self.mode == "realtime" and not self.report_.realtime_priority:
+            refused = self._asked_priority and not self.report_.realtime_priority
+            if self.mode == "realtime" and refused:
                 warnings.warn(
                     "the loop ran without real-time priority "
                     f"({self.report_.realtime_reason}): its timing is the OS's best effort",
