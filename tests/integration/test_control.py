@@ -1,0 +1,357 @@
+"""rehabarm.control.ControlLoop: the core's loop thread under Python's control.
+
+Checked against independent truth: the stepped loop against ``rehabarm.sim.simulate`` (the
+same controller, device and subject driven by ``run_rounds`` instead of the loop thread), ramps
+against their closed form, the UDP device against ``rehabarm emulate`` in another process.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rehabarm import Setup, Subject, build_workspaces
+from rehabarm.control import LIMIT_KEYS, ControlLoop, LoopReport, parse_device
+from rehabarm.errors import CommandRefusedError, InputError
+from rehabarm.plots import PAPER_TARGETS_MM
+from rehabarm.sim import simulate, task_tuple
+from rehabarm.subject import SIDES
+
+EXE = str(Path(sys.executable).with_name("rehabarm"))
+DT = 0.001
+SUBJECT = Subject(height_mm=1765)
+
+FAULT = 4  # SafetyState as the telemetry's "state" column codes it
+RUNNING = 2
+
+
+@pytest.fixture(scope="module")
+def spaces() -> dict:
+    return build_workspaces(SUBJECT, Setup(), samples=50_000, seed=0)
+
+
+def reach_schedule(rounds: int, duration_s: float) -> tuple[list[tuple], list[list[float]]]:
+    """The rounds of ``simulate(task="reach")``, as it builds them, and the handles' start."""
+    tasks: dict[str, list[tuple]] = {s: [] for s in SIDES}
+    start = []
+    for side in SIDES:
+        a, b = (np.asarray(p) * 1e-3 for p in PAPER_TARGETS_MM[side])
+        for r in range(rounds):
+            frm, to = (a, b) if r % 2 == 0 else (b, a)
+            tasks[side].append(task_tuple("reach", np.array([frm, to]), duration_s, 0.0))
+        start.append([float(a[0]), float(a[1]), Setup().plane_z_m])
+    return list(zip(tasks["left"], tasks["right"], strict=True)), start
+
+
+def started(loop: ControlLoop) -> None:
+    loop.advance(1)  # a first sample: arming needs one
+    assert loop.command("arm") == "ready"
+    assert loop.command("start") == "running"
+
+
+def test_stepped_loop_is_simulate_bit_for_bit(spaces: dict) -> None:
+    rounds, duration_s, rest_s = 3, 1.5, 0.5
+    fm_ue = {"left": 66.0, "right": 30.0}
+    ref = simulate(
+        SUBJECT,
+        Setup(),
+        task="reach",
+        rounds=rounds,
+        k=0.06,
+        eta=500.0,
+        seed=5,
+        duration_s=duration_s,
+        rest_s=rest_s,
+        fm_ue=fm_ue,
+        workspaces=spaces,
+    )
+    schedule, start = reach_schedule(rounds, duration_s)
+    ticks = round((duration_s + rest_s) / DT)
+    with ControlLoop(
+        spaces,
+        Setup(),
+        k=0.06,
+        eta=500.0,
+        mode="stepped",
+        schedule=schedule,
+        start_m=np.array(start),
+        fm_ue=fm_ue,
+        seed=5,
+    ) as loop:
+        started(loop)
+        for r in range(rounds):
+            assert loop.begin_round(r) == "running"
+            rows = loop.advance(ticks)
+            mine = ref.round == r
+            assert len(rows["t_s"]) == mine.sum() == ticks
+            np.testing.assert_array_equal(rows["t_s"] - (rows["t_s"][0] - DT), ref.t_s[mine])
+            for h, side in enumerate(SIDES):
+                for axis, name in enumerate("xy"):
+                    pairs = [
+                        (f"{side}_{name}_m", ref.position_m),
+                        (f"{side}_f{name}_human_n", ref.force_human_n),
+                        (f"{side}_f{name}_rep_n", ref.force_rep_n),
+                    ]
+                    for column, want in pairs:
+                        np.testing.assert_array_equal(rows[column], want[mine, h, axis], column)
+                np.testing.assert_array_equal(rows[f"{side}_inside"], ref.inside[mine, h])
+            assert (rows["state"] == RUNNING).all()
+    # the reaches did happen (not two runs that both stood still)
+    assert np.ptp(ref.position_m[:, 0, 0]) > 0.1
+
+
+def test_commands_answer_with_the_state_and_refuse_with_the_reason(spaces: dict) -> None:
+    schedule, start = reach_schedule(1, 1.5)
+    with ControlLoop(
+        spaces, Setup(), k=0.08, mode="stepped", schedule=schedule, start_m=np.array(start)
+    ) as loop:
+        loop.advance(1)
+        with pytest.raises(CommandRefusedError, match="start refused in state idle: only from"):
+            loop.command("start")
+        assert loop.command("arm") == "ready"
+        assert loop.command("start") == "running"
+        assert loop.begin_round(0) == "running"
+        moving = loop.advance(600)
+        assert np.abs(moving["left_vx_cmd_m_s"][-100:]).max() > 1e-3  # driven by the reach
+        assert loop.command("estop") == "fault"
+        faults = loop.faults()
+        assert [f["cause"] for f in faults] == ["EStop"]
+        after = loop.advance(2)
+        assert (after["state"] == FAULT).all()
+        assert (after["output_scale"] == 0.0).all()
+        for side in SIDES:
+            for column in (f"{side}_vx_cmd_m_s", f"{side}_vy_cmd_m_s"):
+                np.testing.assert_array_equal(after[column], 0.0)
+        with pytest.raises(CommandRefusedError, match="arm refused in state fault"):
+            loop.command("arm")
+        assert loop.command("reset") == "idle"
+        assert loop.faults() == []
+        with pytest.raises(InputError, match="expected arm, start"):
+            loop.command("launch")
+
+
+def test_set_levels_ramps_k_in_the_telemetry(spaces: dict) -> None:
+    ramp_s = 0.1
+    with ControlLoop(spaces, Setup(), k=0.08, eta=400.0, mode="stepped", ramp_s=ramp_s) as loop:
+        started(loop)
+        loop.advance(10)
+        assert loop.set_levels("left", 0.02, 450.0) == "running"
+        rows = loop.advance(300)
+        i = np.arange(1, 301)
+        w = np.minimum(i * DT / ramp_s, 1.0)
+        np.testing.assert_allclose(rows["left_k"], 0.08 + (0.02 - 0.08) * w, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(rows["left_eta_per_m2"], 400.0 + 50.0 * w, rtol=0, atol=1e-6)
+        # no step larger than the ramp allows: |dk| <= |k1 - k0| dt / ramp_s per tick
+        assert np.abs(np.diff(rows["left_k"])).max() <= 0.06 * DT / ramp_s * (1 + 1e-6)
+        np.testing.assert_array_equal(rows["right_k"], 0.08)
+        with pytest.raises(InputError, match="side 'middle'"):
+            loop.set_levels("middle", 0.02, 400.0)
+
+
+def test_a_long_advance_releases_the_gil(spaces: dict) -> None:
+    gaps = {"max_s": 0.0, "n": 0}
+    stop = threading.Event()
+
+    def spin() -> None:
+        last = time.perf_counter()
+        while not stop.is_set():
+            now = time.perf_counter()
+            gaps["max_s"] = max(gaps["max_s"], now - last)
+            gaps["n"] += 1
+            last = now
+
+    with ControlLoop(spaces, Setup(), mode="stepped") as loop:
+        started(loop)
+        thread = threading.Thread(target=spin)
+        thread.start()
+        t0 = time.perf_counter()
+        rows = loop.advance(300_000)
+        took_s = time.perf_counter() - t0
+        stop.set()
+        thread.join()
+    assert len(rows["t_s"]) == 300_000
+    assert took_s > 0.2, f"advance took {took_s:.3f} s: too short to tell"
+    # with the GIL held the other thread would stall for the whole advance
+    assert gaps["max_s"] < 0.5 * took_s, f"gap {gaps['max_s']:.3f} s in {took_s:.3f} s"
+    assert gaps["n"] > 1000
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_over_udp_with_the_emulator_then_a_lost_link(spaces: dict) -> None:
+    port = free_port()
+    proc = subprocess.Popen(
+        [EXE, "emulate", "--port", str(port), "--duration-s", "30"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert proc.stderr is not None
+        proc.stderr.readline()  # printed just before the socket is bound
+        time.sleep(0.2)
+        loop = ControlLoop(
+            spaces,
+            Setup(),
+            device=f"udp://localhost:{port}",
+            mode="realtime",
+            realtime_priority=False,
+        )
+        deadline = time.monotonic() + 3.0
+        while True:  # the first samples take a few ticks to come
+            try:
+                assert loop.command("arm") == "ready"
+                break
+            except CommandRefusedError:
+                assert time.monotonic() < deadline, "the emulator never answered"
+                time.sleep(0.02)
+        assert loop.command("start") == "running"
+        rows: list[dict] = []
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 0.5:
+            loop.heartbeat()
+            rows.append(loop.drain())
+            time.sleep(0.05)
+        states = np.concatenate([r["state"] for r in rows])
+        x = np.concatenate([r["left_x_m"] for r in rows])
+        assert len(states) > 300, f"{len(states)} samples in 0.5 s"
+        assert states[-1] == RUNNING
+        assert loop.faults() == []
+        np.testing.assert_allclose(x[-1], -0.4, atol=0.01)  # the emulator's handle, at rest
+        proc.kill()
+        proc.wait(timeout=5)
+        timeout_s = LIMIT_KEYS["device_timeout_s"]
+        deadline = time.monotonic() + 2.0
+        faults: list[dict] = []
+        while not faults and time.monotonic() < deadline:
+            loop.heartbeat()
+            faults = loop.faults()
+            time.sleep(0.01)
+        assert [f["cause"] for f in faults] == ["DeviceLinkLost"], faults
+        # tripped on the first tick past the device timeout (5 ticks of slack: the loop runs
+        # without FIFO priority here, on a machine shared with other work)
+        assert timeout_s < faults[0]["silent_s"] <= timeout_s + 0.005, faults[0]
+        tail = loop.drain()
+        assert tail["state"][-1] == FAULT
+        report = loop.close()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.communicate(timeout=5)
+    assert isinstance(report, LoopReport)
+    assert report.ticks >= len(states) + len(tail["t_s"])  # a tick a sample, none made up
+    assert report.lateness_median_s < 1e-3
+    assert not report.realtime_priority  # not asked for, and no warning for it
+
+
+def test_parse_device() -> None:
+    assert parse_device("sim") == ("sim", "")
+    assert parse_device("udp://localhost:9870") == ("udp", "127.0.0.1:9870")
+    assert parse_device("udp://10.0.0.2:1") == ("udp", "10.0.0.2:1")
+    for bad in ("udp://host", "tcp://127.0.0.1:1", "simulator"):
+        with pytest.raises(InputError, match="expected 'sim' or 'udp://HOST:PORT'"):
+            parse_device(bad)
+
+
+def mirror_error_m(coupled: bool, spaces: dict) -> float:
+    """Mean distance of the right handle from the mirror image of the left one over a reach
+    of the left (healthy) and the right (fm_ue 20) side, the left leading when coupled."""
+    schedule, start = reach_schedule(1, 1.5)
+    with ControlLoop(
+        spaces,
+        Setup(),
+        k=0.05,
+        mode="stepped",
+        schedule=schedule,
+        start_m=np.array(start),
+        fm_ue={"left": 66.0, "right": 20.0},
+        seed=11,
+    ) as loop:
+        started(loop)
+        if coupled:
+            assert loop.set_coupling("left") == "running"
+        loop.begin_round(0)
+        rows = loop.advance(2000)
+    assert (rows["state"] == RUNNING).all()
+    coupling = np.hypot(rows["right_fx_coupling_n"], rows["right_fy_coupling_n"])
+    if coupled:
+        assert coupling.max() > 1.0
+        np.testing.assert_array_equal(rows["left_fx_coupling_n"], 0.0)  # the leader feels none
+    else:
+        np.testing.assert_array_equal(coupling, 0.0)
+    dx = rows["right_x_m"] + rows["left_x_m"]
+    dy = rows["right_y_m"] - rows["left_y_m"]
+    return float(np.mean(np.hypot(dx, dy)))
+
+
+def test_the_coupling_brings_the_impaired_side_to_the_mirror_image(spaces: dict) -> None:
+    off = mirror_error_m(False, spaces)
+    on = mirror_error_m(True, spaces)
+    assert off > 0.005, f"uncoupled, the impaired side lags only {off * 1e3:.1f} mm"
+    assert on < 0.7 * off, f"coupled {on * 1e3:.1f} mm, uncoupled {off * 1e3:.1f} mm"
+
+
+def test_a_leader_change_is_refused_while_coupled(spaces: dict) -> None:
+    with ControlLoop(spaces, Setup(), mode="stepped", ramp_s=0.1) as loop:
+        started(loop)
+        assert loop.set_coupling("left") == "running"
+        loop.advance(50)
+        with pytest.raises(CommandRefusedError, match="switch the coupling off first"):
+            loop.set_coupling("right")
+        assert loop.set_coupling(None) == "running"
+        loop.advance(101)  # ramped out
+        assert loop.set_coupling("right") == "running"
+
+
+CHILD = textwrap.dedent(
+    """
+    import json, time
+    import pytest
+    from rehabarm import Setup, Subject, build_workspaces
+    from rehabarm.control import ControlLoop
+
+    spaces = build_workspaces(Subject(height_mm=1765), Setup(), samples=20_000, seed=0)
+    loop = ControlLoop(spaces, Setup(), mode="realtime")
+    time.sleep(0.1)
+    with pytest.warns(RuntimeWarning, match="without real-time priority"):
+        report = loop.close()
+    print(json.dumps({"granted": report.realtime_priority, "reason": report.realtime_reason,
+                      "ticks": report.ticks}))
+    """
+)
+
+
+def test_realtime_warns_when_the_os_refuses_fifo_priority() -> None:
+    # without CAP_SYS_NICE (dropped from the bounding and inheritable sets) and with an
+    # RLIMIT_RTPRIO of 0, Linux refuses SCHED_FIFO even to root
+    command = [
+        "prlimit",
+        "--rtprio=0:0",
+        "--",
+        "setpriv",
+        "--inh-caps=-sys_nice",
+        "--bounding-set=-sys_nice",
+        "--",
+        sys.executable,
+        "-c",
+        CHILD,
+    ]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=120, check=False)
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout.strip().splitlines()[-1])
+    assert report["granted"] is False
+    assert report["reason"]
+    assert report["ticks"] > 50
