@@ -355,3 +355,21 @@ def test_realtime_warns_when_the_os_refuses_fifo_priority() -> None:
     assert report["granted"] is False
     assert report["reason"]
     assert report["ticks"] > 50
+
+
+def test_the_guides_example_runs_as_printed(capsys: pytest.CaptureFixture[str]) -> None:
+    text = (Path(__file__).resolve().parents[2] / "docs/guide/control.md").read_text()
+    code = text.split("```python\n", 1)[1].split("```", 1)[0]
+    exec(compile(code, "docs/guide/control.md", "exec"), {})
+    printed = capsys.readouterr().out.split("\n")
+    assert printed[:3] == ["ready running", "6.3 mm", "2001"]
+
+
+def test_the_module_docstring_example() -> None:
+    import doctest
+
+    import rehabarm.control
+
+    result = doctest.testmod(rehabarm.control, optionflags=doctest.ELLIPSIS)
+    assert result.attempted >= 4
+    assert result.failed == 0
