@@ -336,6 +336,16 @@ impl ControlLoop {
     }
 }
 
+/// A loop dropped without `close()` is told to end (it writes hold), not left ticking.
+impl Drop for ControlLoop {
+    fn drop(&mut self) {
+        if let Ok(mut side) = self.command.lock() {
+            let _ = side.commands.push(LoopCommand::Shutdown);
+        }
+        self.thread.unpark();
+    }
+}
+
 impl ControlLoop {
     fn thread_ended(&self) -> bool {
         match self.join.lock() {
