@@ -7,6 +7,8 @@ against their closed form, the UDP device against ``rehabarm emulate`` in anothe
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import json
 import socket
 import subprocess
@@ -199,7 +201,8 @@ def test_over_udp_with_the_emulator_then_a_lost_link(spaces: dict) -> None:
         stderr=subprocess.PIPE,
         text=True,
     )
-    try:
+    with contextlib.ExitStack() as stack:
+        stack.callback(proc.kill)
         assert proc.stderr is not None
         proc.stderr.readline()  # printed just before the socket is bound
         time.sleep(0.2)
@@ -210,6 +213,7 @@ def test_over_udp_with_the_emulator_then_a_lost_link(spaces: dict) -> None:
             mode="realtime",
             realtime_priority=False,
         )
+        stack.callback(loop.close)  # also when an assertion fails: no loop left running
         deadline = time.monotonic() + 3.0
         while True:  # the first samples take a few ticks to come
             try:
@@ -247,10 +251,7 @@ def test_over_udp_with_the_emulator_then_a_lost_link(spaces: dict) -> None:
         tail = loop.drain()
         assert tail["state"][-1] == FAULT
         report = loop.close()
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-        proc.communicate(timeout=5)
+    proc.communicate(timeout=5)
     assert isinstance(report, LoopReport)
     assert report.ticks >= len(states) + len(tail["t_s"])  # a tick a sample, none made up
     assert report.lateness_median_s < 1e-3
@@ -373,3 +374,25 @@ def test_the_module_docstring_example() -> None:
     result = doctest.testmod(rehabarm.control, optionflags=doctest.ELLIPSIS)
     assert result.attempted >= 4
     assert result.failed == 0
+
+
+def loop_threads() -> int:
+    """The loop threads of this process, by the name the core gives them."""
+    tasks = Path("/proc/self/task").iterdir()
+    return sum((t / "comm").read_text().strip() == "rehabarm-loop" for t in tasks)
+
+
+@pytest.mark.parametrize("mode", ["stepped", "realtime"])
+def test_a_loop_dropped_without_close_ends_its_thread(spaces: dict, mode: str) -> None:
+    def settle(n: int) -> int:  # the thread names itself once it runs
+        deadline = time.monotonic() + 2.0
+        while loop_threads() != n and time.monotonic() < deadline:
+            time.sleep(0.01)
+        return loop_threads()
+
+    before = loop_threads()
+    loop = ControlLoop(spaces, Setup(), mode=mode, realtime_priority=False)
+    assert settle(before + 1) == before + 1
+    del loop
+    gc.collect()
+    assert settle(before) == before, "the loop thread outlived its ControlLoop"
