@@ -94,7 +94,12 @@ def test_examples_are_relative_links_to_the_packaged_files(examples: Path) -> No
         link = examples / "protocols" / f"{name}.toml"
         assert link.is_symlink()
         assert not os.path.isabs(os.readlink(link))
-        assert link.resolve() == (packaged / f"{name}.toml").resolve()
+        # a link into the package's source; the installed copy of that file is the same text
+        source = examples.parent / "python" / "rehabarm" / "protocols" / f"{name}.toml"
+        assert link.resolve() == source.resolve()
+        assert link.read_text(encoding="utf-8") == (packaged / f"{name}.toml").read_text(
+            encoding="utf-8"
+        )
         assert Protocol.from_toml(link) == load_protocol(name)
 
 
