@@ -20,6 +20,7 @@ protocol; rounds marked ``pretrain``), or from earlier rounds given by the calle
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -46,6 +47,7 @@ from rehabarm.workspace import Workspace, build_workspaces
 __all__ = ["PlannedRound", "SessionResult", "SessionRunner", "plan_rounds"]
 
 TRACE_START_S = 0.2  #: a trace starts this long after its round, the hand at rest first
+LET_GO_ROUND = 2**32 - 1  #: a round past any schedule: the simulated subject rests
 Columns = dict[str, NDArray[Any]]
 
 
@@ -145,6 +147,14 @@ class SessionRunner:
         Start eta (e.g. carried over from an earlier session's eta learning).
     pretrain : bool
         Run the protocol's in-silico pre-training sweep before difficulty phases.
+    realtime : bool
+        Run a simulated session in real time (to watch it live); a robot always runs so.
+    live : callable(kind, data), optional
+        Told as things happen: ("samples", columns of a part of a round), ("round", its
+        RoundRecord), ("event", an EventRecord), ("state", {"round", "of", "phase"}).
+    operator : bool
+        An operator is there (the dashboard): after an e-stop the session waits for their
+        reset (:meth:`command`) or stop instead of ending.
     """
 
     def __init__(
@@ -165,6 +175,9 @@ class SessionRunner:
         pretrain: bool = True,
         keep_samples: bool = False,
         progress: Callable[[int, int], None] | None = None,
+        realtime: bool = False,
+        live: Callable[[str, Any], None] | None = None,
+        operator: bool = False,
     ) -> None:
         self.protocol = protocol
         self.subject = subject
@@ -183,6 +196,12 @@ class SessionRunner:
         self.pretrain = pretrain
         self.keep_samples = keep_samples
         self.progress = progress
+        self.realtime = realtime or device != "sim"
+        self.live = live
+        self.operator = operator
+        self.loop: ControlLoop | None = None  #: the running loop (for an operator's commands)
+        self._stop_requested = threading.Event()
+        self._resume = threading.Event()
         self.rounds = plan_rounds(protocol, self.workspaces)
         self._writer: Any = None
         self._timing: dict[str, float] = {}
@@ -192,20 +211,29 @@ class SessionRunner:
         self.affected_side = affected[0] if len(affected) == 1 else None
 
     # -- the loop ---------------------------------------------------------------------------
-    def _loop(self, rounds: Sequence[PlannedRound], k: Mapping[str, float], seed: int):
+    def _loop(
+        self,
+        rounds: Sequence[PlannedRound],
+        k: Mapping[str, float],
+        seed: int,
+        in_silico: bool = False,
+    ) -> ControlLoop:
+        """The loop of the session's device, or (`in_silico`) of the virtual subject, stepped."""
         p = self.protocol
         first = rounds[0].tasks if rounds else (REST, REST)
         start = [[*_start_point(first[h]), self.setup.plane_z_m] for h in range(2)]
-        simulated = self.device == "sim"
+        device = "sim" if in_silico else self.device
+        simulated = device == "sim"
         return ControlLoop(
             self.workspaces,
             self.setup,
             k=[k[s] for s in SIDES],
             eta=[self.eta0[s] for s in SIDES],
-            device=self.device,
-            mode="stepped" if simulated else "realtime",
+            device=device,
+            mode="realtime" if self.realtime and not in_silico else "stepped",
             schedule=[r.tasks for r in rounds] if simulated else (),
             start_m=np.asarray(start) if simulated else None,
+            realtime_priority=not simulated,
             fm_ue=[self.fm_ue[s] for s in SIDES],
             seed=seed,
             d0_m=p.field.d0_m,
@@ -253,6 +281,29 @@ class SessionRunner:
             raise SessionError("the loop sent no telemetry: is the device talking?")
         return {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
 
+    def _tell(self, kind: str, data: Any) -> None:
+        if self.live is not None:
+            self.live(kind, data)
+
+    def command(self, name: str) -> str:
+        """An operator's command to the running loop: pause, resume, estop or reset (a reset
+        after an e-stop also lets the waiting session go on). Thread-safe."""
+        if name not in ("pause", "resume", "estop", "reset"):
+            raise InputError(f"command {name!r}: expected pause, resume, estop or reset")
+        loop = self.loop
+        if loop is None:
+            raise SessionError("no session is running")
+        if name == "reset":
+            self._resume.set()
+            return "reset requested"
+        return loop.command(name)
+
+    def stop(self) -> None:
+        """Ask the session to stop after the current round (stored as aborted: stopped by the
+        operator). Thread-safe."""
+        self._stop_requested.set()
+        self._resume.set()
+
     def _start(self, loop: ControlLoop) -> None:
         self._run_ticks(loop, 1)  # a first sample for the supervisor
         loop.command("arm")
@@ -276,9 +327,16 @@ class SessionRunner:
         loop = self._loop(self.rounds, k, self.seed)
         self._writer = self.store.sample_writer(session_id) if self.store is not None else None
         self._kept = []
+        self.loop = loop
         try:
             self._start(loop)
             for planned in self.rounds:
+                if self._stop_requested.is_set():
+                    raise SessionError("stopped by the operator")
+                self._tell(
+                    "state",
+                    {"round": planned.index, "of": len(self.rounds), "phase": planned.phase.name},
+                )
                 self._play(loop, planned, learners, controllers, result)
                 if self.progress:
                     self.progress(planned.index + 1, len(self.rounds))
@@ -290,6 +348,7 @@ class SessionRunner:
             if not isinstance(exc, SessionError):
                 raise
         finally:
+            self.loop = None
             loop.close()
             if self._writer is not None:
                 self._writer.close()
@@ -333,6 +392,7 @@ class SessionRunner:
 
     def _event(self, result: SessionResult, event: EventRecord) -> None:
         result.events.append(event)
+        self._tell("event", event)
         if self.store is not None and result.session_id is not None:
             self.store.add_event(result.session_id, event)
 
@@ -409,6 +469,7 @@ class SessionRunner:
                     self._writer.append(index, table)
             if self.keep_samples:
                 self._kept.append(table)
+            self._tell("samples", {"round": index, **part})
 
         return sink
 
@@ -432,22 +493,48 @@ class SessionRunner:
             sides=sides,
         )
         result.rounds.append(record)
+        self._tell("round", record)
         if self.store is not None and result.session_id is not None:
             with self._timed("store_s"):
                 self._writer.flush()
                 self.store.finish_round(result.session_id, record)
 
     def _recover(self, loop: ControlLoop, planned: PlannedRound, cause: str) -> None:
+        """Back to running after a fault: never on its own after an e-stop (an operator
+        resets, or the session ends)."""
+        if cause == "EStop":
+            if not self.operator:
+                raise SessionError(f"round {planned.index}: e-stop")
+            self._resume.clear()
+            while not self._resume.wait(0.05):
+                loop.heartbeat()
+                loop.drain()
+            if self._stop_requested.is_set():
+                raise SessionError("stopped by the operator after an e-stop")
+        loop.begin_round(LET_GO_ROUND)  # the round is over: the person lets the handles go
         try:
             loop.command("reset")
             self._run_ticks(loop, 1)
             loop.command("arm")
-            loop.command("start")
+            self._start_when_released(loop)
         except CommandRefusedError as exc:
             raise SessionError(
                 f"round {planned.index}: fault {cause}, and the supervisor refused to resume "
                 f"({exc})"
             ) from None
+
+    def _start_when_released(self, loop: ControlLoop, within_s: float = 3.0) -> None:
+        """Start once the small-force check passes (the hands have let go), within `within_s`."""
+        waited = 0.0
+        while True:
+            try:
+                loop.command("start")
+                return
+            except CommandRefusedError:
+                if waited >= within_s:
+                    raise
+            self._run_ticks(loop, round(0.1 * loop.rate_hz))
+            waited += 0.1
 
     def _side(
         self,
@@ -572,7 +659,8 @@ class SessionRunner:
                     )
                 )
             ks = np.vstack([ks, block])
-        loop = self._loop(sweep, {s: float(ks[0, j]) for j, s in enumerate(SIDES)}, self.seed + 1)
+        first_k = {s: float(ks[0, j]) for j, s in enumerate(SIDES)}
+        loop = self._loop(sweep, first_k, self.seed + 1, in_silico=True)
         data: dict[tuple[int, str], list[tuple[float, list[float]]]] = {}
         try:
             self._start(loop)
