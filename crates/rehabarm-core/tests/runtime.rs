@@ -70,7 +70,11 @@ fn as_fast_as_possible_with_commands_and_telemetry() {
     assert_eq!(received, 2_000);
     // when Arm and Start arrive depends on the machine's load; from then on every tick moves
     let first = first_moving.expect("the handle never moved");
-    assert_eq!(moving, received - first + 1, "a tick after the start did not move");
+    assert_eq!(
+        moving,
+        received - first + 1,
+        "a tick after the start did not move"
+    );
     assert!(report.refused.is_none(), "{:?}", report.refused);
     assert!(report.realtime.is_err(), "not asked for in simulation");
 }
