@@ -13,7 +13,7 @@ use crate::admittance::{step, AxisParams, AxisState, LevelMapping};
 use crate::coupling::{CouplingParams, MirrorCoupling};
 use crate::device::{Device, DeviceCommand, HandleCommand};
 use crate::error::CoreError;
-use crate::field::{repulsive, FieldParams};
+use crate::field::{repulsive_force, FieldParams};
 use crate::geometry::Polygon;
 use crate::ramp::Ramp;
 use crate::safety::{DeviceSample, FaultEvent, SafetyState, Supervisor, HANDLES};
@@ -192,11 +192,8 @@ impl Controller {
                 let handle = s.handles[h];
                 let p = [handle.position_m[0], handle.position_m[1]];
                 let field = FieldParams::new(eta, self.config.d0_m, self.config.gain_nm)
-                    .and_then(|params| repulsive(&self.config.boundaries[h], &params, p));
-                let (f_rep, inside) = match field {
-                    Ok(f) => (f.force_n, f.inside),
-                    Err(_) => ([0.0; 2], false),
-                };
+                    .and_then(|params| repulsive_force(&self.config.boundaries[h], &params, p));
+                let (f_rep, inside) = field.unwrap_or(([0.0; 2], false));
                 out.force_rep_n[h] = f_rep;
                 out.inside[h] = inside;
                 if !running {

@@ -140,3 +140,20 @@ pub fn repulsive<B: Boundary<D>, const D: usize>(
         inside: obstacle.inside,
     })
 }
+
+/// The force and the inside flag of [`repulsive`] at `p`, bit for bit, without the boundary
+/// query where the boundary knows `p` to be farther than d0 inside ([`Boundary::clear_of`]):
+/// there the force is zero (the controller's tick needs no more).
+///
+/// Real-time safe: no allocation, no panic; a non-finite `p` returns an error.
+pub fn repulsive_force<B: Boundary<D>, const D: usize>(
+    boundary: &B,
+    params: &FieldParams,
+    p: [f64; D],
+) -> Result<([f64; D], bool), CoreError> {
+    if boundary.clear_of(p, params.d0_m) {
+        // inside and |P - O| >= the distance to the boundary > d0: U = 0 and F = 0 (Eq 5-7)
+        return Ok(([0.0; D], true));
+    }
+    repulsive(boundary, params, p).map(|s| (s.force_n, s.inside))
+}

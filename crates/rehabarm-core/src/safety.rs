@@ -215,8 +215,33 @@ impl SafetyLimits {
     }
 }
 
+/// `|v|`. Real-time safe.
 fn norm(v: [f64; 3]) -> f64 {
-    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+    norm_sq(v).sqrt()
+}
+
+/// `|v|^2`. Real-time safe.
+fn norm_sq(v: [f64; 3]) -> f64 {
+    v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
+}
+
+/// `sqrt(sq)` when it exceeds `limit` (a finite limit > 0), else None: exactly the test
+/// `sqrt(sq) > limit`, with the square root taken only near or over the limit. Below
+/// `limit^2 (1 - 1e-12)` (computed with a relative error under 1e-15) the true root is under
+/// `limit`, so its rounded value is at most `limit`. (Strictly below: an infinite `sq` is
+/// never below an overflowed threshold.) Real-time safe.
+fn over(sq: f64, limit: f64) -> Option<f64> {
+    if sq < limit * limit * (1.0 - 1e-12) {
+        return None;
+    }
+    let root = sq.sqrt();
+    (root > limit).then_some(root)
+}
+
+/// Whether every value is finite: `x * 0` is 0 for a finite `x` and NaN otherwise, and a sum
+/// with a NaN is NaN (one test instead of one a value). Real-time safe.
+fn all_finite(values: &[f64]) -> bool {
+    values.iter().fold(0.0, |acc, &v| acc + v * 0.0).is_finite()
 }
 
 /// The first safety check a sample fails, if any (the checks of the module docs). Its age is
@@ -231,13 +256,25 @@ pub fn check_sample(
     if sample.estop {
         return Some(FaultCause::EStop);
     }
+    let mut force_sq = [0.0; HANDLES];
     for (i, h) in sample.handles.iter().enumerate() {
-        let values = h.position_m.iter().chain(&h.velocity_m_s).chain(&h.force_n);
-        if !sample.time_s.is_finite() || values.clone().any(|v| !v.is_finite()) {
+        let values = [
+            sample.time_s,
+            h.position_m[0],
+            h.position_m[1],
+            h.position_m[2],
+            h.velocity_m_s[0],
+            h.velocity_m_s[1],
+            h.velocity_m_s[2],
+            h.force_n[0],
+            h.force_n[1],
+            h.force_n[2],
+        ];
+        if !all_finite(&values) {
             return Some(FaultCause::NonFiniteSensor { handle: i });
         }
-        let force = norm(h.force_n);
-        if force > limits.sensor_range_n {
+        force_sq[i] = norm_sq(h.force_n);
+        if let Some(force) = over(force_sq[i], limits.sensor_range_n) {
             return Some(FaultCause::SensorOutOfRange {
                 handle: i,
                 force_n: force,
@@ -249,15 +286,13 @@ pub fn check_sample(
         return Some(FaultCause::StaleSample { age_s: age });
     }
     for (i, h) in sample.handles.iter().enumerate() {
-        let force = norm(h.force_n);
-        if force > limits.max_force_n {
+        if let Some(force) = over(force_sq[i], limits.max_force_n) {
             return Some(FaultCause::ForceLimit {
                 handle: i,
                 force_n: force,
             });
         }
-        let speed = norm(h.velocity_m_s);
-        if speed > limits.max_speed_m_s {
+        if let Some(speed) = over(norm_sq(h.velocity_m_s), limits.max_speed_m_s) {
             return Some(FaultCause::SpeedLimit {
                 handle: i,
                 speed_m_s: speed,
@@ -275,15 +310,13 @@ pub fn check_sample(
         }
         if let Some(wall) = &limits.walls[i] {
             let p = [h.position_m[0], h.position_m[1]];
-            match wall.obstacle(p) {
-                Ok(o) if o.inside => {}
-                _ => {
-                    return Some(FaultCause::WallCrossed {
-                        handle: i,
-                        x_m: p[0],
-                        y_m: p[1],
-                    })
-                }
+            // well inside, the quick path knows what the query would say
+            if !wall.clear_of(p, 0.0) && !wall.obstacle(p).is_ok_and(|o| o.inside) {
+                return Some(FaultCause::WallCrossed {
+                    handle: i,
+                    x_m: p[0],
+                    y_m: p[1],
+                });
             }
         }
     }
