@@ -7,7 +7,7 @@
 
 use rehabarm_core::{CoreError, Device, DeviceCommand, DeviceSample, HandleSample};
 
-use crate::subject::{Task, VirtualSubject};
+use crate::subject::{StepMemo, Task, VirtualSubject};
 
 /// The simulated robot and subject.
 #[derive(Debug, Clone)]
@@ -18,6 +18,8 @@ pub struct SimDevice {
     command: DeviceCommand,
     travel_m: [[[f64; 2]; 3]; 2],
     lag_s: f64,
+    // the lag's blend per time step
+    blend: Box<StepMemo<f64>>,
     time_s: f64,
     estop: bool,
     schedule: Vec<[Task; 2]>,
@@ -54,6 +56,7 @@ impl SimDevice {
             command: DeviceCommand::hold(0.0),
             travel_m,
             lag_s,
+            blend: Box::new(StepMemo::new(0.0)),
             time_s: 0.0,
             estop: false,
             schedule: Vec::new(),
@@ -107,8 +110,9 @@ impl Device for SimDevice {
         }
         let dt = (now_s - self.time_s).max(0.0);
         self.time_s = now_s;
-        let blend = if self.lag_s > 0.0 {
-            1.0 - (-dt / self.lag_s).exp()
+        let lag_s = self.lag_s;
+        let blend = if lag_s > 0.0 {
+            self.blend.get(dt, |dt| 1.0 - (-dt / lag_s).exp())
         } else {
             1.0
         };

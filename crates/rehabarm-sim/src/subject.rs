@@ -129,6 +129,48 @@ pub enum Task {
 
 const HISTORY: usize = 4096;
 
+/// Slots of a [`StepMemo`] (a power of two).
+const MEMO_SLOTS: usize = 64;
+
+/// What depends on the time step alone (an `exp`, a `sincos`), remembered per exact step.
+///
+/// A steady clock's steps differ in their last bits (`t_k - t_(k-1)` with `t_k = k dt`: a few
+/// dozen distinct values in a day of ticks), so a value cached for the last step only is
+/// recomputed nearly every tick. This table keeps one value per step's bit pattern (a hashed
+/// slot; a collision recomputes): what it returns is bit for bit what computing it would
+/// return, at the cost of a lookup.
+#[derive(Debug, Clone)]
+pub(crate) struct StepMemo<T: Copy> {
+    keys: [u64; MEMO_SLOTS],
+    values: [T; MEMO_SLOTS],
+}
+
+impl<T: Copy> StepMemo<T> {
+    /// An empty table (`fill` only fills the slots; no key matches them).
+    pub(crate) fn new(fill: T) -> Self {
+        StepMemo {
+            keys: [f64::NAN.to_bits(); MEMO_SLOTS],
+            values: [fill; MEMO_SLOTS],
+        }
+    }
+
+    /// `compute(dt)`, from the table when this exact `dt` was seen (a NaN never is).
+    ///
+    /// Real-time safe.
+    pub(crate) fn get(&mut self, dt: f64, compute: impl FnOnce(f64) -> T) -> T {
+        let bits = dt.to_bits();
+        // Fibonacci hashing: the top bits of the product depend on every bit of the step
+        let slot = (bits.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 58) as usize % MEMO_SLOTS;
+        if self.keys[slot] == bits && !dt.is_nan() {
+            return self.values[slot];
+        }
+        let value = compute(dt);
+        self.keys[slot] = bits;
+        self.values[slot] = value;
+        value
+    }
+}
+
 /// One remembered moment: time [s], position [m], velocity [m/s], force applied [N].
 type Moment = (f64, [f64; 2], [f64; 2], [f64; 2]);
 
@@ -147,9 +189,8 @@ pub struct VirtualSubject {
     k_hat: f64,
     applied: [f64; 2],
     hold: Option<[f64; 2]>,
-    // the noise's decay and the tremor's rotation for the last time step (recomputed when the
-    // step changes: at a steady rate, once)
-    step_cache: (f64, f64, f64, [f64; 2]),
+    // the noise's decay and gain and the tremor's rotation, per time step
+    step_cache: Box<StepMemo<(f64, f64, [f64; 2])>>,
     tremor: [[f64; 2]; 2],
 }
 
@@ -179,7 +220,7 @@ impl VirtualSubject {
             k_hat: params.admittance_prior,
             applied: [0.0; 2],
             hold: None,
-            step_cache: (f64::NAN, 0.0, 0.0, [1.0, 0.0]),
+            step_cache: Box::new(StepMemo::new((0.0, 0.0, [1.0, 0.0]))),
             tremor: [
                 [tremor_phase[0].cos(), tremor_phase[0].sin()],
                 [tremor_phase[1].cos(), tremor_phase[1].sin()],
@@ -368,12 +409,11 @@ impl VirtualSubject {
             f = [f[0] * limit / magnitude, f[1] * limit / magnitude];
         }
         // band-limited signal-dependent noise (Ornstein-Uhlenbeck, 50 ms) and tremor
-        if dt != self.step_cache.0 {
+        let (a, b, turn) = self.step_cache.get(dt, |dt| {
             let a = (-dt / 0.05).exp();
             let w = std::f64::consts::TAU * p.tremor_hz * dt;
-            self.step_cache = (dt, a, (1.0 - a * a).sqrt(), [w.cos(), w.sin()]);
-        }
-        let (_, a, b, turn) = self.step_cache;
+            (a, (1.0 - a * a).sqrt(), [w.cos(), w.sin()])
+        });
         for (k, fk) in f.iter_mut().enumerate() {
             let w: f64 = StandardNormal.sample(&mut self.rng);
             self.noise[k] = a * self.noise[k] + b * w;
