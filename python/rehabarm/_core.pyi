@@ -5,7 +5,15 @@ from typing import Any, final
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ControlLoop", "RepulsiveField", "__version__", "core_version", "emulate", "simulate"]
+__all__ = [
+    "ControlLoop",
+    "RepulsiveField",
+    "__version__",
+    "core_version",
+    "emulate",
+    "simulate",
+    "write_samples_csv",
+]
 
 __version__: str
 
@@ -70,6 +78,18 @@ def simulate(
     ramp_s: float = 0.1,
     limits: list[float] | None = None,
 ) -> dict[str, Any]: ...
+def write_samples_csv(
+    path: str,
+    header: str,
+    sides: tuple[str, str],
+    round: NDArray[np.int64],
+    t_s: NDArray[np.float64],
+    position_m: NDArray[np.float64],
+    force_human_n: NDArray[np.float64],
+    force_rep_n: NDArray[np.float64],
+) -> None:
+    """Write a simulated run's samples as CSV (rehabarm.sim.SimResult.write_csv)."""
+
 def emulate(
     host: str,
     port: int,

@@ -18,14 +18,13 @@ The hard wall of the supervisor is the workspace boundary grown by ``wall_margin
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.csv as pa_csv
 import shapely
 from numpy.typing import ArrayLike, NDArray
 from shapely.geometry import Polygon
@@ -81,31 +80,24 @@ class SimResult:
         return int(self.round.max()) + 1 if len(self.round) else 0
 
     def write_csv(self, path: str | Path) -> None:
-        """Write the samples as ``round,side,t_s,x_mm,y_mm,fx_human_n,...`` rows, both sides.
+        """Write the samples as ``round,side,t_s,x_mm,y_mm,fx_human_n,...`` rows, both sides
+        (all left rows, then all right rows).
 
-        One table per side, written by pyarrow's CSV writer (C++): a 40-round session's
-        240,000 rows take a fraction of a second.
+        Values are rounded as ``numpy.round`` rounds them, to well below what a sensor
+        resolves (1 us, 0.1 um, 10 uN: shorter text), and written in fixed point by the core
+        (``rehabarm._core.write_samples_csv``): each reads back to its rounded value exactly.
+        A 40-round session's 240,000 rows take a few tens of milliseconds.
         """
-        tables = []
-        for h, side in enumerate(SIDES):
-            n = len(self.t_s)
-            # rounded to well below what a sensor resolves (1 us, 0.1 um, 10 uN): shorter text
-            columns = {
-                "round": pa.array(self.round.astype(np.int64)),
-                "side": pa.array(np.full(n, side)),
-                "t_s": pa.array(np.round(self.t_s, 6)),
-                "x_mm": pa.array(np.round(self.position_m[:, h, 0] * 1e3, 4)),
-                "y_mm": pa.array(np.round(self.position_m[:, h, 1] * 1e3, 4)),
-                "fx_human_n": pa.array(np.round(self.force_human_n[:, h, 0], 5)),
-                "fy_human_n": pa.array(np.round(self.force_human_n[:, h, 1], 5)),
-                "fx_rep_n": pa.array(np.round(self.force_rep_n[:, h, 0], 5)),
-                "fy_rep_n": pa.array(np.round(self.force_rep_n[:, h, 1], 5)),
-            }
-            tables.append(pa.table(columns))
-        options = pa_csv.WriteOptions(include_header=False, quoting_style="none")
-        with Path(path).open("wb") as f:
-            f.write((",".join(CSV_COLUMNS) + "\n").encode())
-            pa_csv.write_csv(pa.concat_tables(tables), f, write_options=options)
+        _core.write_samples_csv(
+            os.fspath(path),
+            ",".join(CSV_COLUMNS),
+            SIDES,
+            np.asarray(self.round, dtype=np.int64),
+            np.asarray(self.t_s, dtype=np.float64),
+            np.asarray(self.position_m, dtype=np.float64),
+            np.asarray(self.force_human_n, dtype=np.float64),
+            np.asarray(self.force_rep_n, dtype=np.float64),
+        )
 
 
 def task_tuple(kind: str, points: ArrayLike, value: float, start_s: float) -> tuple:

@@ -10,6 +10,7 @@ use pyo3::types::PyDict;
 use rehabarm_core::{repulsive, CoreError, FieldParams, Polygon};
 
 mod control;
+mod csv;
 mod sim;
 
 /// A field of an error, as Python will see it.
@@ -296,5 +297,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<control::ControlLoop>()?;
     m.add_function(wrap_pyfunction!(sim::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(sim::emulate, m)?)?;
+    m.add_function(wrap_pyfunction!(csv::write_samples_csv, m)?)?;
     Ok(())
 }
