@@ -3,8 +3,10 @@ cyclictest.
 
 * **tick**: one controller tick for both handles on the simulated robot (read, safety, field,
   admittance, write, telemetry; the virtual subject included), median and p99 over 120,000
-  ticks, and a 40-round session (2 minutes simulated) as fast as possible: the Rust benchmark
-  ``crates/rehabarm-sim/benches/tick.rs`` (``cargo bench``), which prints its figures as JSON.
+  ticks, and a 40-round session (2 minutes simulated) as fast as possible, the median of 5 runs
+  with a checksum of its samples (equal checksums: bit-identical samples, to compare builds):
+  the Rust benchmark ``crates/rehabarm-sim/benches/tick.rs`` (``cargo bench``), which prints
+  its figures as JSON.
 * **the peer**: the same closed loop written step by step with numpy (the virtual subject's
   intent, feedforward, delayed feedback, Hill limit, noise and tremor; the supervisor's force,
   speed and wall checks; the repulsive field over the boundary's edges; the backward-Euler
@@ -226,7 +228,8 @@ def main() -> None:
     print(
         f"40-round session: {rust['session_realtime_factor']:.0f} x real time, "
         f"{rust['session_ns_per_tick']:.0f} ns a tick; numpy peer {peer_ns / 1e3:.1f} us a tick "
-        f"({peer_ns / rust['session_ns_per_tick']:.0f} x slower)"
+        f"({peer_ns / rust['session_ns_per_tick']:.0f} x slower); samples' checksum "
+        f"{rust['session_rows_checksum']}"
     )
     print(
         f"rehabarm simulate, 40 rounds, CSV: {e2e['end_to_end_factor']:.0f} x real time end to "

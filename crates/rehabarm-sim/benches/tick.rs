@@ -1,6 +1,7 @@
 //! One controller tick for both handles on the simulated robot (read, safety, field,
 //! admittance, write, telemetry; the virtual subject included), and a 40-round session as fast
-//! as possible. Prints one JSON object; `bench/bench_tick.py` runs it beside its peers.
+//! as possible (the median of 5 runs, with a checksum of its samples: an optimisation must
+//! leave it unchanged). Prints one JSON object; `bench/bench_tick.py` runs it beside its peers.
 #![allow(clippy::expect_used, clippy::unwrap_used, clippy::panic, missing_docs)]
 
 use std::time::Instant;
@@ -87,6 +88,30 @@ fn rounds(n: usize) -> Vec<RoundSpec> {
         .collect()
 }
 
+/// FNV-1a over every field of every row: equal checksums, bit-identical samples (to compare
+/// builds: an optimisation must not change it).
+fn checksum(rows: &[Row]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |bits: u64| {
+        for byte in bits.to_le_bytes() {
+            h = (h ^ u64::from(byte)).wrapping_mul(0x0100_0000_01b3);
+        }
+    };
+    for r in rows {
+        eat(u64::from(r.round));
+        eat(r.t_s.to_bits());
+        for side in 0..2 {
+            for axis in 0..2 {
+                eat(r.position_m[side][axis].to_bits());
+                eat(r.force_human_n[side][axis].to_bits());
+                eat(r.force_rep_n[side][axis].to_bits());
+            }
+            eat(u64::from(r.inside[side]));
+        }
+    }
+    h
+}
+
 fn main() {
     // one tick at a time, timed one by one
     let (mut c, mut dev) = setup();
@@ -107,12 +132,20 @@ fn main() {
     }
     ticks_ns.sort_by(f64::total_cmp);
     let q = |p: f64| ticks_ns[((p * n as f64) as usize).min(n - 1)];
-    // a 40-round session, as fast as possible
-    let (mut c, mut dev) = setup();
-    let mut rows: Vec<Row> = Vec::with_capacity(130_000);
-    let began = Instant::now();
-    let simulated = run_rounds(&mut c, &mut dev, &spec, 0.001, &mut rows).unwrap();
-    let wall = began.elapsed().as_secs_f64();
+    // a 40-round session, as fast as possible: the median of 5 runs (each from the same start)
+    let mut walls = Vec::new();
+    let (mut simulated, mut rows_checksum, mut ticks) = (0.0, 0, 0);
+    for _ in 0..5 {
+        let (mut c, mut dev) = setup();
+        let mut rows: Vec<Row> = Vec::with_capacity(130_000);
+        let began = Instant::now();
+        simulated = run_rounds(&mut c, &mut dev, &spec, 0.001, &mut rows).unwrap();
+        walls.push(began.elapsed().as_secs_f64());
+        rows_checksum = checksum(&rows);
+        ticks = rows.len();
+    }
+    walls.sort_by(f64::total_cmp);
+    let (wall, wall_min) = (walls[walls.len() / 2], walls[0]);
     // the 1 kHz loop thread, 5,000 ticks: its periods
     let (c, dev) = setup();
     let report = spawn(
@@ -136,8 +169,9 @@ fn main() {
     let clock_ns = began.elapsed().as_nanos() as f64 / n as f64;
     println!(
         "{{\"tick_median_ns\": {:.1}, \"tick_p99_ns\": {:.1}, \"tick_max_ns\": {:.1}, \"clock_ns\": {:.1}, \
-         \"session_rounds\": 40, \"session_simulated_s\": {simulated:.3}, \"session_wall_s\": {wall:.6}, \
+         \"session_rounds\": 40, \"session_simulated_s\": {simulated:.3}, \"session_wall_s\": {wall:.6}, \"session_wall_min_s\": {wall_min:.6}, \
          \"session_realtime_factor\": {:.1}, \"session_ns_per_tick\": {:.1}, \
+         \"session_rows_checksum\": \"{rows_checksum:016x}\", \
          \"loop_period_median_us\": {:.1}, \"loop_period_p99_us\": {:.1}, \"loop_overruns\": {}, \
          \"loop_realtime_priority\": {}}}",
         q(0.5),
@@ -145,7 +179,7 @@ fn main() {
         ticks_ns[n - 1],
         clock_ns,
         simulated / wall,
-        wall * 1e9 / rows.len() as f64,
+        wall * 1e9 / ticks as f64,
         period_us(0.5),
         period_us(0.99),
         periods.overruns(),
