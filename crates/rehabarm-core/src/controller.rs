@@ -65,6 +65,33 @@ pub struct TickSample {
     pub state: SafetyState,
 }
 
+/// The parameters of one handle at its current k and eta, validated once for each new value
+/// (while they are steady, as they are between ramps, nothing is validated again).
+#[derive(Debug, Clone, Copy)]
+struct Levels {
+    k: f64,
+    eta: f64,
+    axis: Result<AxisParams, CoreError>,
+    field: Result<FieldParams, CoreError>,
+}
+
+impl Levels {
+    /// The parameters at `k` and `eta`, recomputed only for a value that changed.
+    ///
+    /// Real-time safe.
+    fn at(&mut self, config: &ControllerConfig, k: f64, eta: f64) -> Self {
+        if k.to_bits() != self.k.to_bits() {
+            self.k = k;
+            self.axis = config.base.with_level(k, config.mapping);
+        }
+        if eta.to_bits() != self.eta.to_bits() {
+            self.eta = eta;
+            self.field = FieldParams::new(eta, config.d0_m, config.gain_nm);
+        }
+        *self
+    }
+}
+
 /// The controller: its configuration, the supervisor and the changing state.
 #[derive(Debug, Clone)]
 pub struct Controller {
@@ -74,6 +101,7 @@ pub struct Controller {
     k: [Ramp; HANDLES],
     eta: [Ramp; HANDLES],
     coupling: MirrorCoupling,
+    levels: [Levels; HANDLES],
     last: Option<DeviceSample>,
     last_time_s: f64,
     was_running: bool,
@@ -96,7 +124,14 @@ impl Controller {
         let k = [Ramp::steady(config.k0[0]), Ramp::steady(config.k0[1])];
         let eta = [Ramp::steady(config.eta0[0]), Ramp::steady(config.eta0[1])];
         let coupling = MirrorCoupling::new(CouplingParams::default(), config.ramp_s);
+        let unset = Levels {
+            k: f64::NAN,
+            eta: f64::NAN,
+            axis: Err(CoreError::NoCrossing),
+            field: Err(CoreError::NoCrossing),
+        };
         Ok(Controller {
+            levels: [unset; HANDLES],
             config,
             supervisor,
             axes: [[AxisState::default(); 2]; HANDLES],
@@ -191,7 +226,9 @@ impl Controller {
                 out.eta[h] = eta;
                 let handle = s.handles[h];
                 let p = [handle.position_m[0], handle.position_m[1]];
-                let field = FieldParams::new(eta, self.config.d0_m, self.config.gain_nm)
+                let levels = self.levels[h].at(&self.config, k, eta);
+                let field = levels
+                    .field
                     .and_then(|params| repulsive_force(&self.config.boundaries[h], &params, p));
                 let (f_rep, inside) = field.unwrap_or(([0.0; 2], false));
                 out.force_rep_n[h] = f_rep;
@@ -208,7 +245,7 @@ impl Controller {
                         };
                     }
                 }
-                let params = self.config.base.with_level(k, self.config.mapping);
+                let params = levels.axis;
                 let mut velocity = [0.0; 3]; // z is held: planar tasks
                 for axis in 0..2 {
                     let force = handle.force_n[axis] + f_rep[axis] + coupled[h][axis];

@@ -44,7 +44,9 @@ fn as_fast_as_possible_with_commands_and_telemetry() {
     robot.force[0] = [2.0, 0.0, 0.0];
     let config = LoopConfig {
         as_fast_as_possible: true,
-        max_ticks: 2_000,
+        // long enough that Arm and Start arrive on any machine (the session watchdog trips
+        // after 5 s of loop time without heartbeats: only the 1000 ticks after the start count)
+        max_ticks: 200_000,
         ..LoopConfig::default()
     };
     let mut handle = spawn(controller(), robot, config).unwrap();
@@ -58,23 +60,21 @@ fn as_fast_as_possible_with_commands_and_telemetry() {
     while !(handle.finished() && handle.telemetry.is_empty()) && Instant::now() < deadline {
         while let Ok(s) = handle.telemetry.pop() {
             received += 1;
-            if s.command_m_s[0][0] > 0.0 {
+            let moves = s.command_m_s[0][0] > 0.0;
+            if first_moving.is_none() && moves {
+                first_moving = Some(received);
+            }
+            if first_moving.is_some_and(|first| received < first + 1000) && moves {
                 moving += 1;
-                first_moving.get_or_insert(received);
             }
         }
     }
     let report = handle.join().unwrap();
-    assert_eq!(report.ticks, 2_000);
-    assert_eq!(report.dropped, 0, "a ring of 65536 holds 2000 samples");
-    assert_eq!(received, 2_000);
+    assert_eq!(report.ticks, 200_000);
+    assert_eq!(received + report.dropped, 200_000);
     // when Arm and Start arrive depends on the machine's load; from then on every tick moves
-    let first = first_moving.expect("the handle never moved");
-    assert_eq!(
-        moving,
-        received - first + 1,
-        "a tick after the start did not move"
-    );
+    assert!(first_moving.is_some(), "the handle never moved");
+    assert_eq!(moving, 1000, "a tick soon after the start did not move");
     assert!(report.refused.is_none(), "{:?}", report.refused);
     assert!(report.realtime.is_err(), "not asked for in simulation");
 }
