@@ -235,7 +235,14 @@ def main() -> None:
         f"rehabarm simulate, 40 rounds, CSV: {e2e['end_to_end_factor']:.0f} x real time end to "
         f"end (simulation alone {e2e['realtime_factor']:.0f} x)"
     )
-    print(f"cyclictest: {cyc if cyc else 'not installed (apt-get install rt-tests)'}")
+    print(
+        f"1 kHz loop: period median {rust['loop_period_median_us']:.1f} us, p99 "
+        f"{rust['loop_period_p99_us']:.1f} us, {rust['loop_overruns']} overruns; wake-up "
+        f"lateness median {rust['loop_lateness_median_us']:.1f} us, "
+        f"p99 {rust['loop_lateness_p99_us']:.1f} us"
+        f" (FIFO priority: {rust['loop_realtime_priority']})"
+    )
+    print(f"cyclictest (same run): {cyc if cyc else 'not installed (apt-get install rt-tests)'}")
     for goal, met in record["goals"].items():
         print(f"  {goal}: {'met' if met else 'MISSED'}")
 

@@ -161,6 +161,8 @@ fn main() {
     .unwrap();
     let periods = &report.periods;
     let period_us = |q: f64| periods.quantile_s(q) * 1e6;
+    // how late each wake-up from clock_nanosleep came: what cyclictest measures
+    let late_us = |q: f64| report.lateness.quantile_s(q) * 1e6;
     // the clock itself, to subtract mentally
     let began = Instant::now();
     for _ in 0..n {
@@ -173,6 +175,7 @@ fn main() {
          \"session_realtime_factor\": {:.1}, \"session_ns_per_tick\": {:.1}, \
          \"session_rows_checksum\": \"{rows_checksum:016x}\", \
          \"loop_period_median_us\": {:.1}, \"loop_period_p99_us\": {:.1}, \"loop_overruns\": {}, \
+         \"loop_lateness_median_us\": {:.1}, \"loop_lateness_p99_us\": {:.1}, \
          \"loop_realtime_priority\": {}}}",
         q(0.5),
         q(0.99),
@@ -183,6 +186,8 @@ fn main() {
         period_us(0.5),
         period_us(0.99),
         periods.overruns(),
+        late_us(0.5),
+        late_us(0.99),
         report.realtime.is_ok(),
     );
 }
