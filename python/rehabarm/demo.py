@@ -14,12 +14,13 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from rich.console import Console
 from rich.progress import Progress
 from rich.table import Table
 
 from rehabarm.analysis import summary
-from rehabarm.plots import plot_workspaces, save
+from rehabarm.plots import PAPER_TARGETS_MM, plot_workspaces, save
 from rehabarm.protocol import read_protocol
 from rehabarm.report import write_report
 from rehabarm.session import SessionRunner
@@ -33,11 +34,28 @@ __all__ = ["DEMO_HEIGHTS_MM", "run_demo"]
 DEMO_HEIGHTS_MM = (1750.0, 1780.0)
 
 
+def _workspace_summary(spaces: dict[str, Workspace]) -> dict[str, Any]:
+    sides = {}
+    for side, ws in spaces.items():
+        targets = np.asarray(PAPER_TARGETS_MM[side]) * 1e-3
+        sides[side] = {
+            "area_mm2": round(ws.area_mm2, 1),
+            "centroid_mm": [round(v, 2) for v in ws.centroid_mm],
+            "targets_inside": bool(ws.contains(targets).all()),
+        }
+    return sides
+
+
 def _subject_summary(
-    height_mm: float, first: dict[str, Any], second: dict[str, Any], reports: list[str]
+    height_mm: float,
+    spaces: dict[str, Workspace],
+    first: dict[str, Any],
+    second: dict[str, Any],
+    reports: list[str],
 ) -> dict[str, Any]:
     return {
         "height_mm": height_mm,
+        "workspace": _workspace_summary(spaces),
         "eta_final": first["eta_final"],
         "eta_rounds": first["eta_rounds"],
         "k_per_level": second["k_per_level"],
@@ -113,7 +131,9 @@ def run_demo(
                     timing["reports_s"] += time.perf_counter() - t
                     reports.append(str(page))
                     summaries.append(summary(info, rounds, events))
-                subjects.append(_subject_summary(height, summaries[0], summaries[1], reports))
+                subjects.append(
+                    _subject_summary(height, spaces, summaries[0], summaries[1], reports)
+                )
     finally:
         store.close()
     figure = out / "workspaces.png"

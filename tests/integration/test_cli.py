@@ -103,17 +103,28 @@ def test_bad_subject_file_names_the_line(tmp_path: Path) -> None:
     assert f"{path}:3: rom.left.elbow_flexion_deg" in result.stderr
 
 
-def test_demo_writes_figure_and_workspaces(tmp_path: Path) -> None:
-    out = tmp_path / "demo"
-    result = run("demo", "--out", str(out), "--samples", "50000", "--json")
+@pytest.mark.slow
+def test_demo_runs_both_experiments_stored_and_reported(tmp_path: Path) -> None:
+    out, db = tmp_path / "demo", f"sqlite:///{tmp_path / 'demo.db'}"
+    result = run("demo", "--out", str(out), "--db", db, "--samples", "200000", "--json")
     assert result.returncode == 0, result.stderr
     summary = json.loads(result.stdout)
     heights = [s["height_mm"] for s in summary["subjects"]]
     assert heights == [1750.0, 1780.0]
-    for s in summary["subjects"]:
+    for s in summary["subjects"]:  # the keys the issue names
+        assert set(s["eta_final"]) == set(s["eta_rounds"]) == {"left", "right"}
+        assert all(len(s["k_per_level"][side]) == 4 for side in ("left", "right"))
+        assert set(s["rmse"]) == {"peak_speed_mm_s", "smoothness", "duration_s"}
+        assert all(0.0 <= p <= 1.0 for p in s["ttest_p"])
         assert all(w["targets_inside"] for w in s["workspace"].values())
         assert (out / f"workspace_{s['height_mm']:.0f}mm.json").is_file()
+        assert all(Path(page).is_file() for page in s["reports"])
     assert (out / "workspaces.png").stat().st_size > 10_000
+    listed = json.loads(run("session", "list", "--db", db, "--json").stdout)
+    assert [(x["protocol"], x["status"]) for x in listed] == [
+        ("experiment1", "finished"),
+        ("experiment2", "finished"),
+    ] * 2
 
 
 def test_help_keeps_the_units() -> None:
