@@ -34,9 +34,10 @@ from numpy.typing import NDArray
 from rehabarm import __version__
 from rehabarm.constraint import EtaLearner, RepulsiveField
 from rehabarm.control import LIMIT_KEYS, ControlLoop
+from rehabarm.desired import DesiredIndicators
 from rehabarm.difficulty import DifficultyController
 from rehabarm.errors import CommandRefusedError, InputError, SessionError
-from rehabarm.indicators import measure
+from rehabarm.indicators import Indicators, measure
 from rehabarm.protocol import Phase, Protocol
 from rehabarm.records import INDICATOR_KEYS, SAMPLE_SCHEMA, EventRecord, RoundRecord, SideRound
 from rehabarm.setup import Setup
@@ -44,7 +45,7 @@ from rehabarm.sim import REST, task_tuple, trace_path
 from rehabarm.subject import SIDES, Subject
 from rehabarm.workspace import Workspace, build_workspaces
 
-__all__ = ["PlannedRound", "SessionResult", "SessionRunner", "plan_rounds"]
+__all__ = ["PlannedRound", "SessionResult", "SessionRunner", "plan_rounds", "reach_errors"]
 
 TRACE_START_S = 0.2  #: a trace starts this long after its round, the hand at rest first
 LET_GO_ROUND = 2**32 - 1  #: a round past any schedule: the simulated subject rests
@@ -103,6 +104,12 @@ def plan_rounds(
                 )
             )
     return out
+
+
+def reach_errors(desired: DesiredIndicators, measured: Indicators) -> list[float]:
+    """The errors of Eq 20, ``x = desired - measured``: peak speed [m/s], smoothness,
+    duration [s]."""
+    return [getattr(desired, key) - getattr(measured, key) for key in INDICATOR_KEYS]
 
 
 def _closed_length(path: NDArray[np.float64]) -> float:
@@ -589,7 +596,7 @@ class SessionRunner:
             desired = {key: float(getattr(want, key)) for key in INDICATOR_KEYS}
             lo, hi = m.start_s, m.end_s
             if phase.learner == "difficulty" and planned.level is not None:
-                errors = [desired[key] - float(measured[key]) for key in INDICATOR_KEYS]
+                errors = reach_errors(want, m)
                 controller = controllers[planned.level, side]
                 decision = controller.update(
                     float(np.clip(k, *controller.settings.k_range)), errors
@@ -678,11 +685,7 @@ class SessionRunner:
                 for j, side in enumerate(SIDES):
                     p = np.column_stack([rows[f"{side}_x_m"], rows[f"{side}_y_m"]])
                     m = measure(t, p, self.protocol.indicators)
-                    errors = [
-                        want.peak_speed_m_s - m.peak_speed_m_s,
-                        want.smoothness - m.smoothness,
-                        want.duration_s - m.duration_s,
-                    ]
+                    errors = reach_errors(want, m)
                     data.setdefault((planned.level or 0, side), []).append((float(kk[j]), errors))
         finally:
             loop.close()
