@@ -439,6 +439,8 @@ class SessionRunner:
                 loop.set_levels(side, k[side], eta[side])
             leader = self.protocol.coupling.leader_side(self.affected_side or "none")
             loop.set_coupling(leader if phase.is_mirror else None)
+            if loop.mode != "stepped":
+                loop.drain()  # real time: what came between rounds belongs to no round
             loop.begin_round(planned.index)
             rows = self._run_ticks(
                 loop, round(planned.duration_s * loop.rate_hz), self._sink(index)
