@@ -1,0 +1,444 @@
+"""The session runner end to end (issue 7, "What must hold"): stored round trips, faults, an
+impaired subject, mirror coupling, and a session over UDP against ``rehabarm emulate``.
+
+Protocols are small TOML files written here (a few short rounds, a small pre-training); the
+truth is what the store gives back against what the runner returned, the protocol's own
+numbers (round lengths at 1 kHz, limits, the coupling's spring-damper in closed form), and the
+physics of the virtual subject (a weaker arm needs more admittance for the same speed).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pyarrow.compute as pc
+import pytest
+
+from rehabarm import Setup, Subject, build_workspaces
+from rehabarm.constraint import RepulsiveField
+from rehabarm.errors import SessionError
+from rehabarm.protocol import ProtocolSource, read_protocol
+from rehabarm.session import SessionRunner
+from rehabarm.store import open_store
+
+EXE = str(Path(sys.executable).with_name("rehabarm"))
+SIDES = ("left", "right")
+
+ROUND_TRIP = """\
+name = "round-trip"
+[difficulty]
+pretrain_rounds = 40
+[[phases]]
+name = "reach"
+rounds = 2
+task = "reach"
+k = 0.08
+duration_s = 1.5
+rest_s = 0.3
+[[phases]]
+name = "trace"
+rounds = 2
+task = "trace"
+learner = "eta"
+k = 0.08
+trace_speed_mm_s = 200.0
+rest_s = 0.3
+[[phases]]
+name = "level1"
+rounds = 3
+task = "reach"
+learner = "difficulty"
+duration_s = 1.5
+rest_s = 0.3
+"""
+
+
+def as_json(rounds: list) -> str:
+    """Rounds as JSON text: exact, NaN equal to NaN, numpy floats as floats, keys sorted (jsonb
+    keeps its own order)."""
+    return json.dumps([r.to_dict() for r in rounds], sort_keys=True)
+
+
+def write_protocol(tmp_path: Path, text: str, name: str = "protocol.toml") -> ProtocolSource:
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return read_protocol(path)
+
+
+@pytest.fixture(scope="module")
+def subject() -> Subject:
+    return Subject(height_mm=1750.0)
+
+
+@pytest.fixture(scope="module")
+def spaces(subject: Subject) -> dict:
+    return build_workspaces(subject, Setup(), samples=200_000, seed=0)
+
+
+def test_stored_round_trip(store_url: str, tmp_path: Path, subject: Subject, spaces) -> None:
+    source = write_protocol(tmp_path, ROUND_TRIP)
+    with open_store(store_url) as store:
+        result = SessionRunner(
+            source.protocol, subject, store=store, protocol_text=source.text,
+            workspaces=spaces, seed=0, subject_name="S01",
+        ).run()  # fmt: skip
+    assert result.status == "finished"
+    assert [r.phase for r in result.rounds] == ["reach"] * 2 + ["trace"] * 2 + ["level1"] * 3
+    assert all(r.status == "done" for r in result.rounds)
+    with open_store(store_url) as store:  # read back by a new connection
+        session = result.session_id
+        assert session is not None
+        info = store.session(session)
+        assert (info.subject, info.protocol, info.status, info.reason, info.rounds) == (
+            "S01", "round-trip", "finished", "", 7)  # fmt: skip
+        assert info.seed == 0
+        assert info.config["protocol"] == source.protocol.resolved()
+        assert info.config["subject"] == subject.model_dump(mode="json")
+        assert info.config["device"] == "sim"
+        assert store.protocol_text(session) == source.text
+        stored = store.rounds(session)
+        assert as_json(stored) == as_json(result.rounds)
+        assert [e.cause for e in store.events(session)] == ["Pretrained"]
+        assert store.events(session)[0].values == {"rounds": 40, "source": "in silico"}
+        for r in stored:
+            samples = store.samples(session, round=r.index)
+            assert abs(samples.num_rows - r.duration_s * 1000) <= 1, (r.index, samples.num_rows)
+            t = samples["t_s"].to_numpy()
+            assert t[0] == pytest.approx(0.0, abs=1e-9)
+            assert np.allclose(np.diff(t), 1e-3, atol=1e-9)
+            assert set(samples["round"].to_pylist()) == {r.index}
+            for side in SIDES:  # at the round's end the k and eta in force are the record's
+                assert samples[f"{side}_k"][-1].as_py() == pytest.approx(r.sides[side].k)
+                assert samples[f"{side}_eta_per_m2"][-1].as_py() == pytest.approx(
+                    r.sides[side].eta_per_m2
+                )
+        assert store.samples(session).num_rows == sum(
+            store.samples(session, round=r.index).num_rows for r in stored
+        )
+    # the learners' decisions carry over: eta from trace to trace, k from level round to round
+    for side in SIDES:
+        assert stored[3].sides[side].eta_per_m2 == stored[2].sides[side].decision["eta_next"]
+        assert stored[4].sides[side].eta_per_m2 == stored[3].sides[side].decision["eta_next"]
+        assert result.eta_final[side] == stored[3].sides[side].decision["eta_next"]
+        assert stored[4].sides[side].k == 0.1  # difficulty.k0
+        for a, b in ((4, 5), (5, 6)):
+            assert stored[b].sides[side].k == pytest.approx(
+                stored[a].sides[side].decision["k_next"]
+            )
+        assert stored[2].sides[side].deviation_m is not None
+        assert stored[0].sides[side].measured is not None
+
+
+FAULTS = """\
+name = "faults"
+[limits]
+max_speed_mm_s = 20.0    # a reach at ~150 mm/s passes this within tens of milliseconds
+[[phases]]
+name = "reach"
+rounds = 3
+task = "reach"
+k = 0.08
+duration_s = 1.0
+rest_s = 0.3
+"""
+
+
+def test_a_round_faulted_twice_aborts_the_session(tmp_path: Path, subject: Subject, spaces) -> None:
+    source = write_protocol(tmp_path, FAULTS)
+    url = f"sqlite:///{tmp_path / 'faults.db'}"
+    with open_store(url) as store, pytest.raises(SessionError, match="SpeedLimit") as caught:
+        SessionRunner(
+            source.protocol, subject, store=store, protocol_text=source.text,
+            workspaces=spaces, seed=0,
+        ).run()  # fmt: skip
+    result = caught.value.result  # type: ignore[attr-defined]
+    assert result.status == "aborted"
+    assert "SpeedLimit" in result.reason
+    assert "faulted twice" in result.reason
+    with open_store(url) as store:
+        info = store.session(result.session_id)
+        assert (info.status, info.reason) == ("aborted", result.reason)
+        stored = store.rounds(result.session_id)
+        assert [(r.index, r.phase, r.status) for r in stored] == [
+            (0, "reach", "faulted"), (1, "reach", "faulted")]  # fmt: skip
+        assert as_json(stored) == as_json(result.rounds)
+        events = store.events(result.session_id)
+        faults = [e for e in events if e.kind == "fault"]
+        assert [(e.round, e.cause) for e in faults] == [(0, "SpeedLimit"), (1, "SpeedLimit")]
+        for e in faults:
+            assert e.values["side"] in SIDES
+            assert e.values["speed_m_s"] > 0.020  # the limit, in SI
+        assert (events[-1].kind, events[-1].cause) == ("session", "Aborted")
+        assert events[-1].values["reason"] == result.reason
+        for r in stored:  # the samples show the supervisor in fault (4) after a fast hand
+            samples = store.samples(result.session_id, round=r.index)
+            assert abs(samples.num_rows - r.duration_s * 1000) <= 1
+            state = samples["state"].to_numpy()
+            assert state[0] == 2
+            assert state[-1] == 4
+            first = int(np.argmax(state == 4))
+            side = faults[r.index].values["side"]
+            speed = np.hypot(samples[f"{side}_vx_m_s"], samples[f"{side}_vy_m_s"])
+            assert speed[first - 1 : first + 1].max() > 0.020
+            assert speed[: first - 1].max() <= 0.020
+
+
+IMPAIRED = """\
+name = "impaired"
+[difficulty]
+pretrain_rounds = 40
+[difficulty.controller]
+k_range = [0.0, 0.12]
+tie_break = "least_assistance"
+[indicators]
+segmentation = "speed"
+[[phases]]
+name = "level"
+rounds = 8
+task = "reach"
+learner = "difficulty"
+duration_s = 2.5
+rest_s = 0.5
+"""
+#: Reduced ranges of the right arm (elbow, shoulder abduction and rotation): a smaller right
+#: workspace that still holds the paper's (mirrored) targets.
+RIGHT_ROM = {
+    "elbow_flexion_deg": [40.0, 120.0],
+    "shoulder_abduction_deg": [0.0, 45.0],
+    "shoulder_rotation_deg": [-30.0, 40.0],
+}
+
+
+def test_the_impaired_side_gets_more_assistance_and_stays_in_its_workspace(
+    tmp_path: Path,
+) -> None:
+    """fm_ue left 66, right 30, and a right arm of reduced range: the right side ends with a
+    larger k than the left.
+
+    k is the velocity admittance (``LevelMapping::Compliance``, the core's default: handle
+    speed = k x hand force): a weaker arm (the virtual subject's force at fm_ue 30 is 0.62 of a
+    healthy one's) needs a larger k to reach the same speed. The issue says "lower k": that is
+    the stiffness reading (``LevelMapping::Stiffness``, c = k), under which it would be the
+    other way round.
+    """
+    subject = Subject.from_mapping({"height_mm": 1750.0, "rom": {"right": RIGHT_ROM}})
+    spaces = build_workspaces(subject, Setup(), samples=200_000, seed=0)
+    healthy = build_workspaces(Subject(height_mm=1750.0), Setup(), samples=200_000, seed=0)
+    assert spaces["right"].area_mm2 < 0.85 * healthy["right"].area_mm2  # smaller, as meant
+    assert spaces["left"].area_mm2 == pytest.approx(healthy["left"].area_mm2)
+    source = write_protocol(tmp_path, IMPAIRED)
+    result = SessionRunner(
+        source.protocol, subject, workspaces=spaces, seed=0, fm_ue={"left": 66.0, "right": 30.0},
+        keep_samples=True,
+    ).run()  # fmt: skip
+    assert result.status == "finished"
+    assert not [e for e in result.events if e.kind == "fault"]  # no WallCrossed, no fault
+    assert all(r.status == "done" for r in result.rounds)
+    k = {s: np.array([r.sides[s].k for r in result.rounds]) for s in SIDES}
+    final = {s: result.rounds[-1].sides[s].decision["k_next"] for s in SIDES}
+    assert final["right"] > 1.3 * final["left"], final
+    assert k["right"][-3:].mean() > 1.3 * k["left"][-3:].mean(), k
+    for side in SIDES:  # both reached speeds near the desired one, by different k
+        speeds = [r.sides[side].measured["peak_speed_m_s"] for r in result.rounds[-3:]]
+        desired = result.rounds[-1].sides[side].desired["peak_speed_m_s"]
+        assert np.mean(speeds) == pytest.approx(desired, rel=0.25), (side, speeds)
+    # the right hand stays inside its smaller workspace, round by round and sample by sample
+    for r in result.rounds:
+        assert r.sides["right"].left_workspace_s <= 0.05, r
+    samples = result.samples
+    assert samples is not None
+    p = np.column_stack([samples["right_x_m"], samples["right_y_m"]])
+    distance = RepulsiveField.from_workspace(spaces["right"], eta=400.0).signed_distance(p)
+    assert np.mean(distance < 0.0) <= 0.01
+    assert distance.min() > -0.03  # never near the hard wall (30 mm beyond the boundary)
+
+
+def mirror_protocol(leader: str) -> str:
+    return f"""\
+name = "mirror"
+[coupling]
+leader = "{leader}"
+[[phases]]
+name = "mirror"
+rounds = 2
+task = "mirror_reach"
+k = 0.08
+duration_s = 1.0
+rest_s = 0.3
+"""
+
+
+@pytest.mark.parametrize(
+    ("leader", "lead", "follow"), [("unaffected", "left", "right"), ("right", "right", "left")]
+)
+def test_mirror_coupling_pulls_only_the_follower(
+    tmp_path: Path, subject: Subject, spaces, leader: str, lead: str, follow: str
+) -> None:
+    """The right side impaired (fm_ue 40): the unaffected left leads, unless the protocol
+    names the right. The follower's coupling force is the spring-damper towards the leader's
+    mirror image, F = K (M p_l - p_f) + B (M v_l - v_f), M = diag(-1, 1), once ramped in."""
+    source = write_protocol(tmp_path, mirror_protocol(leader))
+    url = f"sqlite:///{tmp_path / 'mirror.db'}"
+    with open_store(url) as store:
+        result = SessionRunner(
+            source.protocol, subject, store=store, protocol_text=source.text, workspaces=spaces,
+            seed=0, fm_ue={"left": 66.0, "right": 40.0},
+        ).run()  # fmt: skip
+        samples = store.samples(result.session_id)
+    assert result.status == "finished"
+    assert samples.num_rows == 2 * 1300
+    c = {name: samples[name].to_numpy() for name in samples.column_names}
+    lead_force = np.hypot(c[f"{lead}_fx_coupling_n"], c[f"{lead}_fy_coupling_n"])
+    follow_force = np.hypot(c[f"{follow}_fx_coupling_n"], c[f"{follow}_fy_coupling_n"])
+    assert (lead_force == 0.0).all()
+    assert np.mean(follow_force > 0.1) > 0.5
+    assert follow_force.max() > 1.0
+    coupling = source.protocol.coupling
+    k_s, b = coupling.stiffness_n_m, coupling.damping_ns_m
+    fx = k_s * (-c[f"{lead}_x_m"] - c[f"{follow}_x_m"]) + b * (
+        -c[f"{lead}_vx_m_s"] - c[f"{follow}_vx_m_s"]
+    )
+    fy = k_s * (c[f"{lead}_y_m"] - c[f"{follow}_y_m"]) + b * (
+        c[f"{lead}_vy_m_s"] - c[f"{follow}_vy_m_s"]
+    )
+    ramped = (c["round"] > 0) | (c["t_s"] > source.protocol.field.ramp_s + 0.01)
+    assert np.hypot(fx, fy)[ramped].max() < coupling.max_force_n  # the cap is not in play
+    np.testing.assert_allclose(c[f"{follow}_fx_coupling_n"][ramped], fx[ramped], atol=1e-9)
+    np.testing.assert_allclose(c[f"{follow}_fy_coupling_n"][ramped], fy[ramped], atol=1e-9)
+
+
+# -- over UDP, against the robot emulator ------------------------------------------------------
+
+UDP = """\
+name = "udp"
+[field]
+d0_mm = 50.0    # the emulator's handles rest 90 mm inside the boundary: out of the field's range
+[limits]
+# the emulator is a process without real-time priority on a shared test machine: it can be
+# descheduled for longer than a robot's 20 ms (measured: DeviceLinkLost after 20 ms here)
+device_timeout_ms = 250.0
+max_sample_age_ms = 100.0
+[[phases]]
+name = "reach"
+rounds = 2
+task = "reach"
+k = 0.08
+duration_s = 0.5
+rest_s = 0.2
+"""
+NO_PRIORITY = "ignore:the loop ran without real-time priority:RuntimeWarning"
+
+
+def port_taken(port: int) -> bool:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return True
+    return False
+
+
+@pytest.fixture(scope="module")
+def emulator() -> Iterator[int]:
+    """``rehabarm emulate`` on a free UDP port (its virtual subjects rest); the port."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = int(s.getsockname()[1])
+    proc = subprocess.Popen(
+        [EXE, "emulate", "--port", str(port), "--duration-s", "120"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert proc.stderr is not None
+        assert proc.stderr.readline().startswith("rehabarm emulator on udp://127.0.0.1")
+        for _ in range(500):  # the banner comes just before the bind
+            if port_taken(port):
+                break
+            assert proc.poll() is None
+            os.sched_yield()
+        assert port_taken(port)
+        yield port
+    finally:
+        proc.kill()
+        proc.communicate(timeout=10)
+
+
+def check_udp_rounds(store, session: int, rounds: list, events: list) -> None:  # type: ignore[no-untyped-def]
+    assert [(r.index, r.status) for r in rounds] == [(0, "done"), (1, "done")]
+    for r in rounds:
+        samples = store.samples(session, round=r.index)
+        # counted in telemetry rows, drained every 20 ms: a round ends within a drain of 700
+        assert 700 <= samples.num_rows <= 800, samples.num_rows
+        assert set(samples["state"].to_pylist()) == {2}  # running, nothing from between rounds
+        t = samples["t_s"].to_numpy()
+        assert t[0] == 0.0
+        assert np.median(np.diff(t)) == pytest.approx(1e-3, rel=0.05)
+    # the emulator's subjects rest: no movement to measure, an event instead of a crash
+    no_movement = {(e.round, e.values["side"]) for e in events if e.cause == "NoMovement"}
+    assert no_movement == {(r.index, side) for r in rounds for side in SIDES}
+    assert all(r.sides[side].measured is None for r in rounds for side in SIDES)
+    assert not [e for e in events if e.kind == "fault"]
+
+
+@pytest.mark.slow
+@pytest.mark.filterwarnings(NO_PRIORITY)
+def test_session_over_udp(tmp_path: Path, subject: Subject, spaces, emulator: int) -> None:
+    source = write_protocol(tmp_path, UDP)
+    url = f"sqlite:///{tmp_path / 'udp.db'}"
+    with open_store(url) as store:
+        result = SessionRunner(
+            source.protocol, subject, store=store, protocol_text=source.text, workspaces=spaces,
+            seed=0, device=f"udp://127.0.0.1:{emulator}",
+        ).run()  # fmt: skip
+        assert result.status == "finished"
+        assert result.simulated_s == pytest.approx(1.4)
+        assert 1.4 <= result.wall_s <= 1.4 + 3.0  # real time, not as fast as possible
+        check_udp_rounds(store, result.session_id, store.rounds(result.session_id), result.events)
+        assert store.events(result.session_id) == result.events
+
+
+@pytest.mark.filterwarnings(NO_PRIORITY)
+def test_simulated_session_in_real_time(tmp_path: Path, subject: Subject, spaces) -> None:
+    """The simulator at the robot's pace (``realtime=True``): each round's samples are its own,
+    none from before it began, and the rounds take their length in wall time."""
+    source = write_protocol(tmp_path, UDP)
+    result = SessionRunner(
+        source.protocol, subject, workspaces=spaces, seed=0, realtime=True, keep_samples=True
+    ).run()
+    assert [(r.index, r.status) for r in result.rounds] == [(0, "done"), (1, "done")]
+    assert 1.4 <= result.wall_s <= 1.4 + 3.0
+    samples = result.samples
+    assert samples is not None
+    assert set(samples["state"].to_pylist()) == {2}
+    for r in result.rounds:
+        rows = samples.filter(pc.equal(samples["round"], r.index))
+        assert 700 <= rows.num_rows <= 800, rows.num_rows
+        assert rows["t_s"][0].as_py() == 0.0
+        for side in SIDES:  # the subject took its task (how far it got depends on timing)
+            assert r.sides[side].measured["path_length_mm"] > 50.0
+
+
+@pytest.mark.slow
+def test_cli_session_over_udp(tmp_path: Path, emulator: int) -> None:
+    (tmp_path / "udp.toml").write_text(UDP, encoding="utf-8")
+    url = f"sqlite:///{tmp_path / 'udp.db'}"
+    done = subprocess.run(
+        [EXE, "session", "run", "--protocol", str(tmp_path / "udp.toml"), "--height-mm", "1750",
+         "--device", f"udp://127.0.0.1:{emulator}", "--db", url, "--json"],
+        capture_output=True, text=True, timeout=120, check=False, cwd=tmp_path,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    doc = json.loads(done.stdout)
+    assert (doc["status"], doc["rounds"], doc["simulated_s"]) == ("finished", 2, 1.4)
+    assert 1.4 <= doc["wall_s"] <= 1.4 + 3.0
+    with open_store(url) as store:
+        session = doc["session"]
+        assert store.session(session).config["device"] == f"udp://127.0.0.1:{emulator}"
+        check_udp_rounds(store, session, store.rounds(session), store.events(session))
