@@ -109,7 +109,7 @@ def plan_rounds(
 def reach_errors(desired: DesiredIndicators, measured: Indicators) -> list[float]:
     """The errors of Eq 20, ``x = desired - measured``: peak speed [m/s], smoothness,
     duration [s]."""
-    return [getattr(desired, key) - getattr(measured, key) for key in INDICATOR_KEYS]
+    return [float(getattr(desired, key) - getattr(measured, key)) for key in INDICATOR_KEYS]
 
 
 def _closed_length(path: NDArray[np.float64]) -> float:
@@ -356,11 +356,15 @@ class SessionRunner:
                 raise
         finally:
             self.loop = None
-            loop.close()
-            if self._writer is not None:
-                self._writer.close()
-            if self.store is not None:
-                self.store.finish_session(session_id, result.status, result.reason)
+            try:
+                loop.close()  # its warnings (no real-time priority) never skip what follows
+            finally:
+                try:
+                    if self._writer is not None:
+                        self._writer.close()
+                finally:
+                    if self.store is not None:
+                        self.store.finish_session(session_id, result.status, result.reason)
         result.eta_final = {s: learners[s].eta_ for s in SIDES}
         result.samples = pa.concat_tables(self._kept) if self._kept else None
         result.wall_s = time.perf_counter() - began

@@ -14,6 +14,8 @@ import os
 import socket
 import subprocess
 import sys
+import threading
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -24,7 +26,7 @@ import pytest
 from rehabarm import Setup, Subject, build_workspaces
 from rehabarm.constraint import RepulsiveField
 from rehabarm.errors import SessionError
-from rehabarm.protocol import ProtocolSource, read_protocol
+from rehabarm.protocol import Protocol, ProtocolSource, read_protocol
 from rehabarm.session import SessionRunner
 from rehabarm.store import open_store
 
@@ -442,3 +444,72 @@ def test_cli_session_over_udp(tmp_path: Path, emulator: int) -> None:
         session = doc["session"]
         assert store.session(session).config["device"] == f"udp://127.0.0.1:{emulator}"
         check_udp_rounds(store, session, store.rounds(session), store.events(session))
+
+
+@pytest.mark.slow
+def test_operator_estop_waits_for_reset_then_the_round_runs_again(tmp_path: Path) -> None:
+    """An e-stop is never reset by the runner: the session waits for the operator's reset,
+    then the round runs again; stop() ends the session as aborted."""
+    protocol = Protocol.from_mapping(
+        {
+            "name": "tiny",
+            "phases": [
+                {
+                    "name": "reach",
+                    "rounds": 2,
+                    "task": "reach",
+                    "learner": "none",
+                    "k": 0.08,
+                    "duration_s": 1.0,
+                    "rest_s": 0.2,
+                }
+            ],
+        }
+    )
+    subject = Subject(height_mm=1750)
+    spaces = build_workspaces(subject, Setup(), samples=200_000, seed=0)
+    states: list[int] = []
+    runner = SessionRunner(
+        protocol,
+        subject,
+        workspaces=spaces,
+        realtime=True,
+        operator=True,
+        live=lambda kind, data: states.extend(data["state"]) if kind == "samples" else None,
+    )
+    out: dict = {}
+    thread = threading.Thread(target=lambda: out.setdefault("result", runner.run()))
+    thread.start()
+    try:
+        deadline = time.monotonic() + 10.0
+        while runner.loop is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+        time.sleep(0.5)
+        assert runner.command("estop") == "fault"
+        time.sleep(1.5)  # the round's time runs out: the runner must wait, not reset
+        assert thread.is_alive()
+        assert states[-1] == 4  # still fault
+        assert runner.command("reset") == "reset requested"
+    finally:
+        thread.join(20.0)
+    result = out["result"]
+    assert result.status == "finished"
+    assert [r.status for r in result.rounds] == ["faulted", "done", "done"]
+    assert [(e.kind, e.cause) for e in result.events] == [("fault", "EStop")]
+
+    stopping = SessionRunner(protocol, subject, workspaces=spaces, realtime=True, operator=True)
+    thread = threading.Thread(
+        target=lambda: out.setdefault("stopped", _run_expecting_abort(stopping))
+    )
+    thread.start()
+    time.sleep(0.3)
+    stopping.stop()
+    thread.join(20.0)
+    assert out["stopped"].status == "aborted"
+    assert "stopped by the operator" in out["stopped"].reason
+
+
+def _run_expecting_abort(runner: SessionRunner):
+    with pytest.raises(SessionError) as info:
+        runner.run()
+    return info.value.result
