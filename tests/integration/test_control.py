@@ -10,7 +10,6 @@ from __future__ import annotations
 import contextlib
 import gc
 import json
-import socket
 import subprocess
 import sys
 import textwrap
@@ -21,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from emulator import start_emulator
 from rehabarm import Setup, Subject, build_workspaces
 from rehabarm.control import LIMIT_KEYS, ControlLoop, LoopReport, parse_device
 from rehabarm.errors import CommandRefusedError, InputError
@@ -187,25 +187,10 @@ def test_a_long_advance_releases_the_gil(spaces: dict) -> None:
     assert gaps["n"] > 1000
 
 
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def test_over_udp_with_the_emulator_then_a_lost_link(spaces: dict) -> None:
-    port = free_port()
-    proc = subprocess.Popen(
-        [EXE, "emulate", "--port", str(port), "--duration-s", "30"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    proc, port, _ = start_emulator(30)
     with contextlib.ExitStack() as stack:
         stack.callback(proc.kill)
-        assert proc.stderr is not None
-        proc.stderr.readline()  # printed just before the socket is bound
-        time.sleep(0.2)
         loop = ControlLoop(
             spaces,
             Setup(),

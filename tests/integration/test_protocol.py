@@ -9,15 +9,13 @@ from __future__ import annotations
 import json
 import socket
 import struct
-import subprocess
-import sys
 import time
 import zlib
-from pathlib import Path
 
 import pytest
 
-EXE = str(Path(sys.executable).with_name("rehabarm"))
+from emulator import start_emulator
+
 HEADER = struct.Struct("<4sHHIdB3x")
 
 
@@ -43,22 +41,8 @@ def read_sample(frame: bytes) -> dict:
     }
 
 
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def test_emulator_speaks_the_documented_protocol() -> None:
-    port = free_port()
-    proc = subprocess.Popen(
-        [EXE, "emulate", "--port", str(port), "--duration-s", "4"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    assert proc.stderr is not None
-    banner = proc.stderr.readline()  # printed just before the socket is bound
+    proc, port, banner = start_emulator(4)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
         sock.settimeout(0.2)
         samples: list[dict] = []

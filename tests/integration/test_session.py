@@ -10,8 +10,6 @@ physics of the virtual subject (a weaker arm needs more admittance for the same 
 from __future__ import annotations
 
 import json
-import os
-import socket
 import subprocess
 import sys
 import threading
@@ -23,6 +21,7 @@ import numpy as np
 import pyarrow.compute as pc
 import pytest
 
+from emulator import start_emulator
 from rehabarm import Setup, Subject, build_workspaces
 from rehabarm.constraint import RepulsiveField
 from rehabarm.errors import SessionError
@@ -338,34 +337,12 @@ rest_s = 0.2
 NO_PRIORITY = "ignore:the loop ran without real-time priority:RuntimeWarning"
 
 
-def port_taken(port: int) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return True
-    return False
-
-
 @pytest.fixture(scope="module")
 def emulator() -> Iterator[int]:
     """``rehabarm emulate`` on a free UDP port (its virtual subjects rest); the port."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        port = int(s.getsockname()[1])
-    proc = subprocess.Popen(
-        [EXE, "emulate", "--port", str(port), "--duration-s", "120"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
+    proc, port, banner = start_emulator(120)
     try:
-        assert proc.stderr is not None
-        assert proc.stderr.readline().startswith("rehabarm emulator on udp://127.0.0.1")
-        for _ in range(500):  # the banner comes just before the bind
-            if port_taken(port):
-                break
-            assert proc.poll() is None
-            os.sched_yield()
-        assert port_taken(port)
+        assert banner.startswith("rehabarm emulator on udp://127.0.0.1")
         yield port
     finally:
         proc.kill()

@@ -1,0 +1,49 @@
+"""The robot emulator (``rehabarm emulate``) for tests: started on a free UDP port, ready."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+EXE = str(Path(sys.executable).with_name("rehabarm"))
+
+
+def free_udp_port() -> int:
+    """A UDP port on 127.0.0.1 that nothing uses right now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def port_taken(port: int) -> bool:
+    """Whether something is bound to UDP `port` on 127.0.0.1."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return True
+    return False
+
+
+def start_emulator(duration_s: float) -> tuple[subprocess.Popen[str], int, str]:
+    """Start ``rehabarm emulate`` for `duration_s` on a free port and return once it listens:
+    (the process, the port, its banner line). The caller ends the process."""
+    port = free_udp_port()
+    proc = subprocess.Popen(
+        [EXE, "emulate", "--port", str(port), "--duration-s", str(duration_s)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert proc.stderr is not None
+    banner = proc.stderr.readline()  # printed just before the socket is bound
+    for _ in range(10_000):
+        if port_taken(port):
+            break
+        assert proc.poll() is None, "the emulator ended before it listened"
+        os.sched_yield()
+    assert port_taken(port), "the emulator never listened"
+    return proc, port, banner
