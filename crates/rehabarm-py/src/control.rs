@@ -382,6 +382,7 @@ impl ControlLoop {
             }
             self.thread.unpark();
             let until = Instant::now() + ANSWER_TIMEOUT;
+            let mut polls = 0u32;
             loop {
                 if let Ok(reply) = side.replies.pop() {
                     return Ok(reply);
@@ -389,7 +390,14 @@ impl ControlLoop {
                 if Instant::now() > until {
                     return Err("the loop did not answer within 5 s: has it ended or stalled?");
                 }
-                std::thread::sleep(Duration::from_micros(20));
+                // an answer takes a few microseconds (a tick at most): yield first; a sleep
+                // lasts 50 us or more on Linux, ten times the usual wait
+                polls += 1;
+                if polls < 2_000 {
+                    std::thread::yield_now();
+                } else {
+                    std::thread::sleep(Duration::from_micros(20));
+                }
             }
         });
         match answer {
