@@ -56,6 +56,8 @@ test: lint install
 	cd tests && ../$(PY) -m mypy.stubtest rehabarm._core
 	@# PostgreSQL for the storage tests (tests/pg.py starts a private server); once
 	@command -v initdb >/dev/null || ls /usr/lib/postgresql/*/bin/initdb >/dev/null 2>&1 || { apt-get update -qq && apt-get install -y -qq postgresql; }
+	@# Chromium for the dashboard's browser tests (tests/web: Playwright drives Debian's build)
+	@command -v chromium >/dev/null || { apt-get update -qq && apt-get install -y -qq chromium; }
 	$(PY) -m pytest
 
 # cyclictest (Debian's rt-tests) is the peer of the loop's timing in bench/bench_tick.py
@@ -69,6 +71,8 @@ bench: install $(STAMPS)/bench-deps
 	$(PY) bench/bench_difficulty.py
 	$(PY) bench/bench_tick.py
 	$(PY) bench/bench_demo.py
+	@command -v chromium >/dev/null || { apt-get update -qq && apt-get install -y -qq chromium; }
+	$(PY) bench/bench_live.py
 
 clean:
 	rm -rf $(VENV) target out
