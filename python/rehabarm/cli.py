@@ -630,3 +630,40 @@ def session_run(
         else f"session {out['session']}: {out['status']}, "
         f"{out['rounds']} rounds, eta {out['eta_final']}"
     )
+
+
+# -- rehabarm serve: the therapist's dashboard (rehabarm.server, issue 8) ---------------------
+
+
+@app.command("serve")
+def serve(
+    host: Annotated[
+        str, typer.Option("--host", help="Address to listen on; not local only with a token.")
+    ] = "127.0.0.1",
+    port: Annotated[int, typer.Option("--port", help="TCP port to listen on.")] = 8000,
+    db: DbOpt = None,
+    device: Annotated[
+        str, typer.Option("--device", help="Default device: sim, or udp://HOST:PORT.")
+    ] = "sim",
+    protocols: Annotated[
+        Path | None,
+        typer.Option("--protocols", help="Directory of protocol TOML files to offer too."),
+    ] = None,
+    token: Annotated[
+        str | None,
+        typer.Option(
+            "--token",
+            envvar="REHABARM_TOKEN",
+            help="Access token every request must carry (default: $REHABARM_TOKEN).",
+            show_envvar=False,
+        ),
+    ] = None,
+) -> None:
+    """Serve the dashboard (docs/guide/dashboard.md) until Ctrl-C."""
+    from rehabarm.server import run
+    from rehabarm.server.security import check_bind
+
+    if not 0 < port < 65536:
+        raise InputError(f"--port {port}: expected 1..65535")
+    check_bind(host, token)  # before the database is opened: exit 2 with the reason
+    run(host, port, database_url(db), device=device, protocols=protocols, token=token)

@@ -17,5 +17,14 @@ Example
 from rehabarm.store.connect import DEFAULT_URL
 from rehabarm.store.core import ABORT_REASON, Store, config_hash, open_store
 from rehabarm.store.samples import SampleWriter
+from rehabarm.store.subjects import StoredSubject
 
-__all__ = ["ABORT_REASON", "DEFAULT_URL", "SampleWriter", "Store", "config_hash", "open_store"]
+__all__ = [
+    "ABORT_REASON",
+    "DEFAULT_URL",
+    "SampleWriter",
+    "Store",
+    "StoredSubject",
+    "config_hash",
+    "open_store",
+]

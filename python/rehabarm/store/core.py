@@ -18,6 +18,7 @@ import sqlalchemy as sa
 from rehabarm.errors import InputError, StoreError
 from rehabarm.records import EventRecord, RoundRecord, SessionInfo, SideRound
 from rehabarm.store import connect, rows
+from rehabarm.store import subjects as subjects_sql
 from rehabarm.store.samples import SampleWriter, compact_round, read_chunks
 from rehabarm.store.schema import (
     events,
@@ -29,12 +30,21 @@ from rehabarm.store.schema import (
     subjects,
     to_document,
 )
+from rehabarm.store.subjects import StoredSubject
 
 __all__ = ["ABORT_REASON", "Store", "config_hash", "open_store"]
 
 #: The reason given to a session whose process died while it ran.
 ABORT_REASON = "process ended without finishing the session"
 _PSEUDONYM = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
+
+
+def _check_pseudonym(pseudonym: Any) -> None:
+    if not isinstance(pseudonym, str) or not _PSEUDONYM.fullmatch(pseudonym):
+        raise InputError(
+            f"pseudonym {pseudonym!r}: expected a code of 1-64 letters, digits, '_', '.', "
+            "'-' (no spaces: a pseudonym, never a name)"
+        )
 
 
 def open_store(
@@ -115,11 +125,7 @@ class Store:
         The pseudonym is a code such as ``S07``: letters, digits, ``_.-``, no spaces, so that
         no name is stored. Each session keeps the config it ran with.
         """
-        if not isinstance(pseudonym, str) or not _PSEUDONYM.fullmatch(pseudonym):
-            raise InputError(
-                f"pseudonym {pseudonym!r}: expected a code of 1-64 letters, digits, '_', '.', "
-                "'-' (no spaces: a pseudonym, never a name)"
-            )
+        _check_pseudonym(pseudonym)
         rows.check_dict(config, "subject config")
         doc = to_document(config, "subject config")
         now = rows.utcnow()
@@ -139,6 +145,23 @@ class Store:
                     .values(config=doc, updated_utc=now)
                 )
             return int(row.id)
+
+    def add_subject(self, pseudonym: str, config: dict[str, Any]) -> int:
+        """Store a new subject; its id. InputError if the pseudonym is taken or not a code."""
+        _check_pseudonym(pseudonym)
+        rows.check_dict(config, "subject config")
+        with self._errors(f"storing subject {pseudonym}"), self.engine.begin() as conn:
+            return subjects_sql.add(conn, self.url, pseudonym, config)
+
+    def update_subject(self, subject_id: int, pseudonym: str, config: dict[str, Any]) -> None:
+        """Replace a subject's pseudonym and config (sessions keep the config they ran with).
+
+        InputError if there is no such subject or the pseudonym is another subject's.
+        """
+        _check_pseudonym(pseudonym)
+        rows.check_dict(config, "subject config")
+        with self._errors(f"updating subject {subject_id}"), self.engine.begin() as conn:
+            subjects_sql.update(conn, self.url, subject_id, pseudonym, config)
 
     def ensure_setup(self, config: dict[str, Any]) -> int:
         """The id of the setup with this config (same config hash, same row)."""
@@ -297,6 +320,16 @@ class Store:
         return found
 
     # -- reading -------------------------------------------------------------------------
+
+    def subjects(self) -> list[StoredSubject]:
+        """Every stored subject, by id."""
+        with self._errors("listing subjects"), self.engine.connect() as conn:
+            return subjects_sql.listing(conn)
+
+    def subject(self, subject_id: int) -> StoredSubject:
+        """One subject; InputError if there is none with this id."""
+        with self._errors(f"reading subject {subject_id}"), self.engine.connect() as conn:
+            return subjects_sql.get(conn, self.url, subject_id)
 
     def sessions(self) -> list[SessionInfo]:
         """Every stored session, oldest first."""

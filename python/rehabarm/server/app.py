@@ -1,0 +1,338 @@
+"""The dashboard's routes: the REST API, the live WebSocket and the page (issue 8).
+
+docs/guide/dashboard.md lists them; :mod:`rehabarm.server.messages` is their schema. Routes
+that touch the database or build workspaces are plain functions (FastAPI runs them in its
+thread pool), so the event loop is left to the live stream.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import re
+import shutil
+import tempfile
+import zipfile
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from pathlib import Path
+from typing import Any
+
+from fastapi import FastAPI, HTTPException, Request, WebSocket, WebSocketDisconnect
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import FileResponse, JSONResponse, RedirectResponse, Response
+from fastapi.staticfiles import StaticFiles
+from starlette.background import BackgroundTask
+
+from rehabarm import __version__
+from rehabarm.errors import CommandRefusedError, ConfigError, InputError, SessionError, StoreError
+from rehabarm.protocol import ProtocolSource
+from rehabarm.server import messages as m
+from rehabarm.server.context import Context
+from rehabarm.server.live import Client, event_message, round_row
+
+__all__ = ["build_app"]
+
+STATIC = Path(__file__).parent / "static"
+_FILE_NAME = re.compile(r"^[A-Za-z0-9_-][A-Za-z0-9_.-]{0,127}$")
+_DEVICE = re.compile(r"^(sim|udp://[A-Za-z0-9.\-\[\]:]+:\d{1,5})$")
+COMMANDS = ("pause", "resume", "stop", "reset")
+
+
+def build_app(ctx: Context) -> FastAPI:
+    """The FastAPI app over a server context (see rehabarm.server.create_app)."""
+
+    @asynccontextmanager
+    async def lifespan(_: FastAPI) -> AsyncIterator[None]:
+        await ctx.hub.start()
+        try:
+            yield
+        finally:
+            await asyncio.to_thread(ctx.shutdown)
+            await ctx.hub.stop()
+
+    app = FastAPI(title="rehabarm dashboard", version=__version__, lifespan=lifespan)
+    app.state.ctx = ctx
+    _errors(app)
+    _subject_routes(app, ctx)
+    _session_routes(app, ctx)
+    _live_routes(app, ctx)
+
+    @app.get("/api/health", response_model=m.Health)
+    def health() -> m.Health:
+        return m.Health(
+            version=__version__,
+            device=ctx.device,
+            db=ctx.store.url,
+            session_running=ctx.manager.running,
+        )
+
+    @app.get("/api/protocols", response_model=list[m.ProtocolInfo])
+    def protocols() -> list[m.ProtocolInfo]:
+        return [_protocol_info(s) for s in ctx.protocols.values()]
+
+    @app.get("/", include_in_schema=False)
+    def index() -> FileResponse:
+        page = STATIC / "index.html"
+        if not page.is_file():
+            raise HTTPException(404, "the dashboard page (static/index.html) is not installed")
+        return FileResponse(page, headers={"cache-control": "no-store"})
+
+    app.mount("/static", StaticFiles(directory=STATIC), name="static")
+    return app
+
+
+# -- errors -------------------------------------------------------------------------------
+
+
+def _errors(app: FastAPI) -> None:
+    @app.exception_handler(RequestValidationError)
+    async def invalid(_: Request, exc: RequestValidationError) -> JSONResponse:
+        return JSONResponse({"detail": validation_message(exc.errors())}, status_code=422)
+
+    @app.exception_handler(ConfigError)
+    async def config(_: Request, exc: ConfigError) -> JSONResponse:
+        return JSONResponse({"detail": str(exc)}, status_code=422)
+
+    @app.exception_handler(StoreError)
+    async def store(_: Request, exc: StoreError) -> JSONResponse:
+        return JSONResponse({"detail": str(exc)}, status_code=503)
+
+
+def validation_message(errors: Any) -> str:
+    """pydantic's errors as one line naming each field, what came and what was expected."""
+    parts = []
+    for err in errors:
+        loc = [str(p) for p in err.get("loc", ()) if p not in ("body", "query", "path")]
+        where = ".".join(loc) or "body"
+        msg = str(err.get("msg", "invalid")).removeprefix("Value error, ")
+        msg = msg.replace("<= value <=", f"<= {loc[-1]} <=") if loc else msg
+        if err.get("type") == "missing":
+            parts.append(f"{where}: required field is missing")
+        elif err.get("type") == "json_invalid":
+            parts.append("the body is not valid JSON")
+        elif err.get("type") == "extra_forbidden":
+            parts.append(f"{where}: unknown field")
+        else:
+            parts.append(f"{where} = {err.get('input')!r}: {msg}")
+    return "; ".join(parts) or "invalid request"
+
+
+def _not_found(exc: InputError) -> HTTPException:
+    return HTTPException(404, str(exc))
+
+
+# -- subjects -----------------------------------------------------------------------------
+
+
+def _subject_routes(app: FastAPI, ctx: Context) -> None:
+    @app.get("/api/subjects", response_model=list[m.Subject])
+    def subjects() -> list[m.Subject]:
+        return [ctx.subject_view(s) for s in ctx.store.subjects()]
+
+    @app.post("/api/subjects", response_model=m.Subject, status_code=201)
+    def create(body: m.SubjectIn) -> m.Subject:
+        config = ctx.subject_config(body)
+        try:
+            new_id = ctx.store.add_subject(body.pseudonym, config)
+        except InputError as exc:
+            raise HTTPException(409, str(exc)) from None
+        return ctx.subject_view(ctx.store.subject(new_id))
+
+    @app.get("/api/subjects/{subject_id}", response_model=m.Subject)
+    def subject(subject_id: int) -> m.Subject:
+        return ctx.subject_view(ctx.stored_subject(subject_id))
+
+    @app.put("/api/subjects/{subject_id}", response_model=m.Subject)
+    def update(subject_id: int, body: m.SubjectIn) -> m.Subject:
+        old = ctx.stored_subject(subject_id)
+        config = ctx.subject_config(body, keep=old.config)
+        try:
+            ctx.store.update_subject(subject_id, body.pseudonym, config)
+        except InputError as exc:
+            raise HTTPException(409, str(exc)) from None
+        return ctx.subject_view(ctx.store.subject(subject_id))
+
+    @app.get("/api/subjects/{subject_id}/workspace", response_model=m.WorkspaceOut)
+    def workspace(subject_id: int) -> m.WorkspaceOut:
+        stored = ctx.stored_subject(subject_id)
+        spaces = ctx.workspaces(stored)
+        return m.WorkspaceOut(
+            left=_side_workspace(spaces["left"]),
+            right=_side_workspace(spaces["right"]),
+            targets_mm=ctx.targets_mm(),
+        )
+
+
+def _side_workspace(ws: Any) -> m.SideWorkspace:
+    return m.SideWorkspace(
+        boundary_mm=ws.boundary_mm.tolist(),
+        area_mm2=ws.area_mm2,
+        centroid_mm=ws.centroid_mm.tolist(),
+    )
+
+
+def _protocol_info(source: ProtocolSource) -> m.ProtocolInfo:
+    p = source.protocol
+    return m.ProtocolInfo(
+        name=p.name,
+        description=p.description,
+        phases=[
+            m.PhaseInfo(name=ph.name, task=ph.task, rounds=ph.rounds, learner=ph.learner)
+            for ph in p.phases
+        ],
+    )
+
+
+# -- sessions -----------------------------------------------------------------------------
+
+
+def _summary(info: Any) -> dict[str, Any]:
+    return {
+        "id": info.id,
+        "subject": info.subject,
+        "protocol": info.protocol,
+        "status": info.status,
+        "reason": info.reason,
+        "rounds": info.rounds,
+        "started_at": info.started_at.isoformat(),
+        "finished_at": None if info.finished_at is None else info.finished_at.isoformat(),
+    }
+
+
+def _session_routes(app: FastAPI, ctx: Context) -> None:
+    @app.post("/api/sessions", response_model=m.SessionStarted, status_code=202)
+    def start(body: m.SessionStart) -> m.SessionStarted:
+        device = body.device or ctx.device
+        if not _DEVICE.fullmatch(device):
+            raise HTTPException(422, f"device = {device!r}: expected sim or udp://HOST:PORT")
+        source = ctx.protocols.get(body.protocol)
+        if source is None:
+            known = ", ".join(ctx.protocols)
+            raise HTTPException(404, f"protocol {body.protocol!r} not found (known: {known})")
+        stored = ctx.stored_subject(body.subject_id)
+        if ctx.manager.running:
+            raise HTTPException(409, f"session {ctx.manager.session_id} is running: stop it first")
+        try:
+            session_id = ctx.start_session(stored, source, device)
+        except SessionError as exc:
+            raise HTTPException(409, str(exc)) from None
+        except InputError as exc:
+            raise HTTPException(422, str(exc)) from None
+        return m.SessionStarted(session_id=session_id)
+
+    @app.get("/api/sessions", response_model=list[m.SessionSummary])
+    def sessions() -> list[m.SessionSummary]:
+        return [m.SessionSummary(**_summary(i)) for i in ctx.store.sessions()]
+
+    @app.get("/api/sessions/current", response_model=m.CurrentSession)
+    def current() -> m.CurrentSession:
+        running = ctx.manager.running
+        now = ctx.hub.state() if running else {}
+        return m.CurrentSession(
+            running=running,
+            session_id=ctx.manager.session_id,
+            round=now.get("round"),
+            of=now.get("of"),
+            phase=now.get("phase"),
+            state=now.get("state"),
+            status=ctx.manager.status,  # type: ignore[arg-type]
+        )
+
+    @app.post("/api/sessions/current/{command}", response_model=m.CommandResult)
+    def command(command: str) -> m.CommandResult:
+        if command not in COMMANDS:
+            raise HTTPException(404, f"command {command!r}: expected one of {', '.join(COMMANDS)}")
+        return _command(ctx, command)
+
+    @app.post("/api/estop", response_model=m.CommandResult)
+    def estop() -> m.CommandResult:
+        return _command(ctx, "estop")
+
+    @app.get("/api/sessions/{session_id}", response_model=m.SessionDetail)
+    def session(session_id: int) -> m.SessionDetail:
+        info = ctx.session_info(session_id)
+        rounds = [m.RoundRow(**round_row(r)) for r in ctx.store.rounds(session_id)]
+        events = [
+            m.EventOut(**event_message(e).model_dump(exclude={"type"}))
+            for e in ctx.store.events(session_id)
+        ]
+        return m.SessionDetail(**{**_summary(info), "rounds": rounds, "events": events})
+
+    @app.get("/api/sessions/{session_id}/report", include_in_schema=False)
+    def report(session_id: int) -> RedirectResponse:
+        ctx.session_info(session_id)
+        return RedirectResponse(f"/api/sessions/{session_id}/report/index.html", 307)
+
+    @app.get("/api/sessions/{session_id}/report/{name}", include_in_schema=False)
+    def report_file(session_id: int, name: str) -> FileResponse:
+        if not _FILE_NAME.fullmatch(name):
+            raise HTTPException(404, f"no report file {name!r}")
+        folder = ctx.report(session_id)
+        path = folder / name
+        if not path.is_file():
+            raise HTTPException(404, f"the report of session {session_id} has no file {name!r}")
+        return FileResponse(path)
+
+    @app.get("/api/sessions/{session_id}/export", include_in_schema=False)
+    def export(session_id: int, format: str = "parquet") -> FileResponse:
+        if format not in ("parquet", "csv"):
+            raise HTTPException(422, f"format = {format!r}: expected parquet or csv")
+        ctx.session_info(session_id)
+        tmp = Path(tempfile.mkdtemp(prefix="rehabarm-export-"))
+        files = ctx.store.export(session_id, tmp / f"session-{session_id}", format)
+        archive = tmp / f"session-{session_id}-{format}.zip"
+        with zipfile.ZipFile(archive, "w", zipfile.ZIP_DEFLATED) as z:
+            for f in files:
+                z.write(f, f"session-{session_id}/{f.name}")
+        return FileResponse(
+            archive,
+            media_type="application/zip",
+            filename=archive.name,
+            background=BackgroundTask(shutil.rmtree, tmp, True),
+        )
+
+
+def _command(ctx: Context, name: str) -> m.CommandResult:
+    """An operator's command to the running session, stored and streamed as an event."""
+    try:
+        state = ctx.manager.command(name)
+    except (SessionError, CommandRefusedError) as exc:
+        raise HTTPException(409, f"{name}: {exc}") from None
+    ctx.operator_event(name)
+    return m.CommandResult(ok=True, state=state)
+
+
+# -- live -----------------------------------------------------------------------------------
+
+
+def _live_routes(app: FastAPI, ctx: Context) -> None:
+    @app.get("/api/live/latest", response_model=m.Frame)
+    def latest() -> Any:
+        frame = ctx.hub.frame() if ctx.manager.running else None
+        if frame is None:
+            return Response(status_code=204)
+        return frame
+
+    @app.websocket("/ws/live")
+    async def live(ws: WebSocket) -> None:
+        await ws.accept()
+        client = ctx.hub.register()
+        sender = asyncio.create_task(_send(ws, client))
+        try:
+            while True:  # the client sends nothing that matters: wait for it to leave
+                message = await ws.receive()
+                if message["type"] == "websocket.disconnect":
+                    break
+        except WebSocketDisconnect:
+            pass
+        finally:
+            ctx.hub.unregister(client)
+            sender.cancel()
+
+
+async def _send(ws: WebSocket, client: Client) -> None:
+    try:
+        while True:
+            await ws.send_text(await client.get())
+    except (WebSocketDisconnect, RuntimeError, OSError):  # the client left mid-send
+        return

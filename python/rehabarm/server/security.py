@@ -1,0 +1,202 @@
+"""The dashboard's guard: the bind check, the access token, CSRF and Host checks (issue 8).
+
+* Bind: 127.0.0.1, ::1 or localhost by default; any other address only with a token of at
+  least :data:`MIN_TOKEN_CHARS` characters (:func:`check_bind`), else the server refuses to
+  start.
+* Token: with one set, every request needs it, as ``Authorization: Bearer T`` or the
+  ``rehabarm_token`` cookie (HttpOnly, SameSite=Strict) that opening ``/?token=T`` sets before
+  a redirect to ``/``; without it 401 (JSON for /api and /ws, a short page for the rest).
+* CSRF: a state-changing request (POST, PUT, PATCH, DELETE) needs ``X-Rehabarm-Request: 1``
+  and, when the browser sends an ``Origin``, the server's own; else 403. A cross-site page
+  cannot send the custom header without a CORS preflight, which this server never grants.
+  WebSockets from a foreign Origin are refused the same way.
+* Host: without a token only a local Host header (localhost, 127.0.0.1, [::1]) is served, so a
+  page on another site cannot reach the local server by DNS rebinding.
+"""
+
+from __future__ import annotations
+
+import hmac
+import json
+from collections.abc import Awaitable, Callable, MutableMapping
+from http.cookies import CookieError, SimpleCookie
+from typing import Any
+from urllib.parse import parse_qs
+
+from rehabarm.errors import InputError
+
+__all__ = [
+    "COOKIE",
+    "CSRF_HEADER",
+    "LOCAL_HOSTS",
+    "MIN_TOKEN_CHARS",
+    "Guard",
+    "check_bind",
+    "is_local",
+]
+
+LOCAL_HOSTS = ("127.0.0.1", "::1", "localhost")
+MIN_TOKEN_CHARS = 16  #: the shortest token accepted for a non-local bind
+COOKIE = "rehabarm_token"
+CSRF_HEADER = "x-rehabarm-request"
+UNSAFE_METHODS = ("POST", "PUT", "PATCH", "DELETE")
+_HOW = (
+    "give --token T (or set REHABARM_TOKEN), at least 16 characters, e.g. from "
+    "python -c 'import secrets; print(secrets.token_urlsafe())'"
+)
+
+Scope = MutableMapping[str, Any]
+Receive = Callable[[], Awaitable[MutableMapping[str, Any]]]
+Send = Callable[[MutableMapping[str, Any]], Awaitable[None]]
+ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
+
+
+def is_local(host: str) -> bool:
+    """Whether `host` (a bind address or a Host header's name) is this machine only."""
+    return host.strip("[]").lower() in LOCAL_HOSTS
+
+
+def check_bind(host: str, token: str | None) -> None:
+    """Refuse (InputError) a non-local bind without a token, or with one too short to guess."""
+    if token is not None and not token.strip():
+        raise InputError("--token is empty: " + _HOW)
+    if is_local(host):
+        return
+    if token is None:
+        raise InputError(
+            f"refusing to listen on {host} without an access token: anyone on the network "
+            f"could drive the robot; {_HOW}, or listen on 127.0.0.1 (the default)"
+        )
+    if len(token) < MIN_TOKEN_CHARS:
+        raise InputError(
+            f"refusing to listen on {host} with a token of {len(token)} characters: {_HOW}"
+        )
+
+
+def _host_name(host_header: str) -> str:
+    """The name of a Host header without its port (``[::1]:8000`` -> ``::1``)."""
+    if host_header.startswith("["):
+        return host_header[1 : host_header.find("]")]
+    return host_header.rsplit(":", 1)[0] if host_header.count(":") == 1 else host_header
+
+
+class Guard:
+    """ASGI middleware applying the module's rules before any route sees a request."""
+
+    def __init__(self, app: ASGIApp, token: str | None) -> None:
+        self.app = app
+        self.token = token
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] not in ("http", "websocket"):
+            await self.app(scope, receive, send)
+            return
+        headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope["headers"]}
+        refusal = self._refusal(scope, headers)
+        if refusal is None:
+            await self.app(scope, receive, send)
+            return
+        status, body, extra = refusal
+        if scope["type"] == "websocket":
+            await _deny_websocket(scope, receive, send, status, body)
+        else:
+            await _respond(send, status, body, extra)
+
+    def _refusal(
+        self, scope: Scope, headers: dict[str, str]
+    ) -> tuple[int, dict[str, str] | str, list[tuple[str, str]]] | None:
+        """(status, JSON detail or HTML page, extra headers) of a refused request, or None."""
+        path = scope["path"]
+        api = path.startswith(("/api", "/ws"))
+        host = headers.get("host", "")
+        if self.token is None and not is_local(_host_name(host)):
+            return 403, {"detail": f"Host {host!r} is not served: open http://127.0.0.1"}, []
+        origin = headers.get("origin")
+        scheme = {"ws": "http", "wss": "https"}.get(scope.get("scheme", "http"), scope["scheme"])
+        if origin is not None and origin != f"{scheme}://{host}":
+            return 403, {"detail": f"Origin {origin!r} is not this server's ({host})"}, []
+        if self.token is not None:
+            query = parse_qs(scope.get("query_string", b"").decode("latin-1"))
+            given = query.get("token", [None])[0]
+            if path == "/" and given is not None and scope["type"] == "http":
+                if not hmac.compare_digest(given.encode(), self.token.encode()):
+                    return 401, _LOGIN_PAGE.format(why="That token is wrong."), []
+                cookie = f"{COOKIE}={self.token}; HttpOnly; SameSite=Strict; Path=/"
+                return 303, "", [("location", "/"), ("set-cookie", cookie)]
+            if not self._authorised(headers):
+                if api:
+                    return (
+                        401,
+                        {
+                            "detail": "an access token is needed: Authorization: Bearer T, or "
+                            "open /?token=T once in the browser"
+                        },
+                        [("www-authenticate", "Bearer")],
+                    )
+                return 401, _LOGIN_PAGE.format(why="This dashboard needs its access token."), []
+        unsafe = scope["type"] == "http" and scope["method"] in UNSAFE_METHODS
+        if unsafe and headers.get(CSRF_HEADER) != "1":
+            return (
+                403,
+                {
+                    "detail": f"a {scope['method']} needs the header X-Rehabarm-Request: 1 "
+                    "(protection against cross-site requests)"
+                },
+                [],
+            )
+        return None
+
+    def _authorised(self, headers: dict[str, str]) -> bool:
+        assert self.token is not None
+        want = self.token.encode()
+        auth = headers.get("authorization", "")
+        if auth[:7].lower() == "bearer " and hmac.compare_digest(auth[7:].strip().encode(), want):
+            return True
+        cookies = SimpleCookie()
+        try:
+            cookies.load(headers.get("cookie", ""))
+        except CookieError:  # a malformed header carries no token
+            return False
+        morsel = cookies.get(COOKIE)
+        return morsel is not None and hmac.compare_digest(morsel.value.encode(), want)
+
+
+_LOGIN_PAGE = """<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>rehabarm: access token needed</title></head>
+<body><h1>Access token needed</h1><p>{why}</p>
+<p>Open <code>/?token=YOUR_TOKEN</code> once (the token the operator started
+<code>rehabarm serve</code> with); the browser then keeps it in a cookie.</p></body></html>
+"""
+
+
+async def _respond(
+    send: Send, status: int, body: dict[str, str] | str, extra: list[tuple[str, str]]
+) -> None:
+    if isinstance(body, dict):
+        data, kind = json.dumps(body).encode(), "application/json"
+    else:
+        data, kind = body.encode(), "text/html; charset=utf-8"
+    headers = [(b"content-type", kind.encode()), (b"content-length", str(len(data)).encode())]
+    headers += [(k.encode(), v.encode("latin-1")) for k, v in extra]
+    await send({"type": "http.response.start", "status": status, "headers": headers})
+    await send({"type": "http.response.body", "body": data})
+
+
+async def _deny_websocket(
+    scope: Scope, receive: Receive, send: Send, status: int, body: Any
+) -> None:
+    """Refuse a WebSocket handshake with an HTTP answer where the server can (ASGI's
+    websocket.http.response extension), else with close code 1008 (policy violation)."""
+    await receive()  # websocket.connect
+    if "websocket.http.response" in scope.get("extensions", {}):
+        data = json.dumps(body if isinstance(body, dict) else {"detail": "refused"}).encode()
+        await send(
+            {
+                "type": "websocket.http.response.start",
+                "status": status,
+                "headers": [(b"content-type", b"application/json")],
+            }
+        )
+        await send({"type": "websocket.http.response.body", "body": data})
+        return
+    await send({"type": "websocket.close", "code": 1008})

@@ -1,0 +1,196 @@
+"""The dashboard's one running session: a SessionRunner in a thread, and the operator's
+commands to it (issue 8).
+
+One robot, so one session at a time. The runner runs in real time with an operator (after an
+e-stop it waits for the operator's reset or stop), tells the :class:`~rehabarm.server.live.
+LiveHub` as it goes, and writes through its own :class:`~rehabarm.store.Store` on the server's
+database (SQLAlchemy's engine is shared by no thread but the session's; SQLite in WAL mode lets
+the server read meanwhile).
+
+The subject's row is the dashboard's (its config also holds ``fm_ue``): the runner's
+``ensure_subject`` is answered with that row's id rather than overwriting it.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections.abc import Mapping
+from typing import Any
+
+from rehabarm.errors import CommandRefusedError, InputError, SessionError
+from rehabarm.protocol import ProtocolSource
+from rehabarm.server.live import LiveHub
+from rehabarm.session import SessionRunner
+from rehabarm.setup import Setup
+from rehabarm.store import open_store
+from rehabarm.subject import SIDES, Subject
+from rehabarm.workspace import Workspace
+
+__all__ = ["SessionManager", "fm_ue_per_side"]
+
+log = logging.getLogger("rehabarm.server")
+START_TIMEOUT_S = 60.0
+
+
+def fm_ue_per_side(affected_side: str, fm_ue: float) -> dict[str, float]:
+    """The virtual subject's Fugl-Meyer UE score per side: `fm_ue` on the affected side, 66
+    (healthy) on the other; 66 on both for ``"none"``."""
+    return {s: (float(fm_ue) if s == affected_side else 66.0) for s in SIDES}
+
+
+class _SessionStore:
+    """The session thread's store, with the subject already chosen and the new session's id
+    reported to the manager once the runner has opened it."""
+
+    def __init__(self, store: Any, subject_id: int, started: threading.Event) -> None:
+        self._store = store
+        self._subject_id = subject_id
+        self._started = started
+        self.session_id: int | None = None
+
+    def ensure_subject(self, pseudonym: str, config: dict[str, Any]) -> int:
+        return self._subject_id
+
+    def start_session(self, *args: Any, **kwargs: Any) -> int:
+        self.session_id = self._store.start_session(*args, **kwargs)
+        self._started.set()
+        return self.session_id
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._store, name)
+
+
+class SessionManager:
+    """Starts sessions (one at a time), forwards commands, knows the latest one's status."""
+
+    def __init__(self, db_url: str, hub: LiveHub, setup: Setup | None = None) -> None:
+        self.db_url = db_url
+        self.hub = hub
+        self.setup = setup or Setup()
+        self.runner: SessionRunner | None = None
+        self.thread: threading.Thread | None = None
+        self.session_id: int | None = None
+        self.status: str | None = None  #: running, finished or aborted (the latest session)
+        self.reason = ""
+        self._lock = threading.Lock()
+
+    @property
+    def running(self) -> bool:
+        return self.thread is not None and self.thread.is_alive()
+
+    def start(
+        self,
+        *,
+        subject_id: int,
+        pseudonym: str,
+        subject: Subject,
+        fm_ue: Mapping[str, float],
+        source: ProtocolSource,
+        device: str,
+        workspaces: Mapping[str, Workspace],
+    ) -> int:
+        """Start a session in its thread; its id once stored. SessionError if one runs."""
+        with self._lock:
+            if self.running:
+                raise SessionError(f"session {self.session_id} is running: stop it first")
+            runner = SessionRunner(
+                source.protocol,
+                subject,
+                self.setup,
+                device=device,
+                protocol_text=source.text,
+                subject_name=pseudonym,
+                fm_ue=dict(fm_ue),
+                workspaces=workspaces,
+                realtime=True,
+                live=self.hub.on_live,
+                operator=True,
+            )
+            started = threading.Event()
+            failed: list[BaseException] = []
+            thread = threading.Thread(
+                target=self._run,
+                args=(runner, subject_id, workspaces, started, failed),
+                name="rehabarm-session",
+                daemon=True,
+            )
+            self.runner, self.thread = runner, thread
+            self.session_id, self.status, self.reason = None, "running", ""
+            thread.start()
+            started.wait(START_TIMEOUT_S)
+            if self.session_id is None:
+                why = f"{failed[0]}" if failed else f"not started within {START_TIMEOUT_S:g} s"
+                raise SessionError(f"the session could not start: {why}")
+            return self.session_id
+
+    def _run(
+        self,
+        runner: SessionRunner,
+        subject_id: int,
+        workspaces: Mapping[str, Workspace],
+        started: threading.Event,
+        failed: list[BaseException],
+    ) -> None:
+        """The session thread: its own store, the runner, the end told to the hub."""
+        status, reason, store = "aborted", "", None
+        try:
+            store = open_store(self.db_url, recover=False)
+            wrapped = _SessionStore(store, subject_id, started)
+            runner.store = wrapped
+            original = wrapped.start_session
+
+            def start_session(*args: Any, **kwargs: Any) -> int:
+                session_id = original(*args, **kwargs)
+                self.session_id = session_id
+                self.hub.begin(session_id, runner.rounds, subject_id, workspaces)
+                return session_id
+
+            wrapped.start_session = start_session  # type: ignore[method-assign]
+            runner.run()
+            status = "finished"
+        except SessionError as exc:  # aborted: stored as such by the runner, with its reason
+            reason = str(exc).removeprefix("session aborted: ")
+        except BaseException as exc:  # anything else: the operator must see it
+            reason = f"{type(exc).__name__}: {exc}"
+            failed.append(exc)
+            log.exception("session thread failed")
+        finally:
+            self.status, self.reason = status, reason
+            started.set()
+            self.hub.end(self.session_id, status, reason)
+            if store is not None:
+                store.close()
+
+    def command(self, name: str) -> str:
+        """pause, resume, reset, estop or stop to the running session; the state after it.
+
+        SessionError when none runs; CommandRefusedError when the supervisor refuses.
+        """
+        runner = self.runner
+        if runner is None or not self.running:
+            raise SessionError("no session is running")
+        if name == "stop":
+            runner.stop()
+            return "stopping"
+        if name == "estop" and runner.loop is None:
+            # pre-training in silico: no robot output yet; the session must never start it
+            runner.stop()
+            return "stopping"
+        if name == "reset":
+            state = self.hub.state()["state"]
+            if state != "fault":
+                raise CommandRefusedError(
+                    f"reset clears a fault, and the supervisor is {state or 'not started'}"
+                )
+        try:
+            return runner.command(name)
+        except InputError:
+            raise
+        except SessionError as exc:  # the loop ended between the check and the command
+            raise SessionError(f"{name}: {exc}") from None
+
+    def join(self, timeout_s: float | None = None) -> None:
+        """Wait for the session thread (tests, shutdown)."""
+        if self.thread is not None:
+            self.thread.join(timeout_s)
