@@ -130,6 +130,8 @@ function renderHeader() {
       { label: "Reset", run: () => command("reset") });
   } else {
     unbanner("fault");
+    model.faultCause = null;
+    if (model.resetHint) { showError("cmd-error", null); model.resetHint = false; }
   }
   const running = Boolean(c && c.running);
   $("cmd-pause").disabled = !(running && state === "running");
@@ -359,7 +361,14 @@ async function command(name) {
   try {
     const r = await api("POST", `/api/sessions/current/${name}`);
     showError("cmd-error", null);
-    if (name === "reset") model.faultCause = null;
+    if (name === "reset") {
+      // A reset is taken once the faulted round has ended; say so if the fault outlasts it.
+      setTimeout(() => {
+        if (safetyState() !== "fault") return;
+        showError("cmd-error", new Error("The fault is still latched: when its round has ended, press Reset again."));
+        model.resetHint = true;
+      }, 4000);
+    }
     addEvent({ kind: "operator", cause: name, time_s: null, round: null, values: { answer: r.state } });
   } catch (err) {
     showError("cmd-error", err);
@@ -432,7 +441,7 @@ const HANDLERS = {
   round(msg) {
     const m = msg.sides;
     const pk = SIDES.map((s) => `${s} ${fmt(mm(m[s].measured?.peak_speed_m_s), 0)} mm/s`).join(", ");
-    addEvent({ kind: "round", cause: `round ${msg.index + 1} ${msg.status}`, time_s: msg.started_s + msg.duration_s,
+    addEvent({ kind: "round", cause: msg.status, time_s: msg.started_s + msg.duration_s,
       round: msg.index, values: { peak: pk } });
     if (model.resultId !== null && model.resultId === model.current?.session_id) scheduleResultReload();
   },
@@ -640,13 +649,13 @@ async function showResult(id) {
     { x, y: dl, color: COLORS.left, dash: true, label: "left desired" },
     { x, y: pr, color: COLORS.right, points: true, label: "right measured" },
     { x, y: dr, color: COLORS.right, dash: true, label: "right desired" },
-  ], { xLabel: "round", yLabel: "peak speed [mm/s]", yMin: 0 });
+  ], { xLabel: "round", yLabel: "peak speed [mm/s]", yMin: 0, integerX: true });
   const [el, er] = bySide((d) => d.eta_per_m2);
   lineChart($("chart-eta"), [{ x, y: el, color: COLORS.left, points: true, label: "left" },
-    { x, y: er, color: COLORS.right, points: true, label: "right" }], { xLabel: "round", yLabel: "eta [1/m²]" });
+    { x, y: er, color: COLORS.right, points: true, label: "right" }], { xLabel: "round", yLabel: "eta [1/m²]", integerX: true });
   const [kl, kr] = bySide((d) => d.k);
   lineChart($("chart-k"), [{ x, y: kl, color: COLORS.left, points: true, label: "left" },
-    { x, y: kr, color: COLORS.right, points: true, label: "right" }], { xLabel: "round", yLabel: "k [(m/s)/N]" });
+    { x, y: kr, color: COLORS.right, points: true, label: "right" }], { xLabel: "round", yLabel: "k [(m/s)/N]", integerX: true });
   $("result-charts").dataset.rounds = String(s.rounds.length);
 }
 

@@ -135,10 +135,10 @@ function niceStep(span, count) {
 }
 
 /** A line chart. `series` = [{x: [...], y: [...], color, dash?, points?, label}], nulls are
- * gaps; `opts` = {xLabel, yLabel, yMin?}. Returns the number of points drawn. */
+ * gaps; `opts` = {xLabel, yLabel, yMin?, integerX?}. Returns the number of points drawn. */
 export function lineChart(canvas, series, opts = {}) {
   const ctx = canvas.getContext("2d");
-  const W = canvas.width, H = canvas.height, L = 62, R = 12, T = 22, B = 40;
+  const W = canvas.width, H = canvas.height, L = 62, R = 12, T = 36, B = 40;
   ctx.clearRect(0, 0, W, H);
   const xs = [], ys = [];
   for (const s of series) {
@@ -148,7 +148,7 @@ export function lineChart(canvas, series, opts = {}) {
   }
   ctx.strokeStyle = "#9aa5b1"; ctx.lineWidth = 1;
   ctx.strokeRect(L, T, W - L - R, H - T - B);
-  label(ctx, opts.yLabel || "", 4, 14, "#5d6875", "left");
+  label(ctx, opts.yLabel || "", 4, 13, "#5d6875", "left");
   label(ctx, opts.xLabel || "", (L + W - R) / 2, H - 4, "#5d6875");
   if (xs.length === 0) {
     label(ctx, "no data yet", (L + W - R) / 2, (T + H - B) / 2, "#5d6875");
@@ -157,7 +157,7 @@ export function lineChart(canvas, series, opts = {}) {
   let x0 = Math.min(...xs), x1 = Math.max(...xs);
   let y0 = opts.yMin ?? Math.min(...ys), y1 = Math.max(...ys);
   if (x1 === x0) { x0 -= 1; x1 += 1; }
-  if (y1 === y0) { y0 -= Math.abs(y0) * 0.1 + 1; y1 += Math.abs(y1) * 0.1 + 1; }
+  if (y1 === y0) { const d = y0 === 0 ? 1 : Math.abs(y0) * 0.2; y0 -= d; y1 += d; }
   y1 += 0.05 * (y1 - y0);
   const u = (x) => L + ((x - x0) / (x1 - x0)) * (W - L - R);
   const v = (y) => H - B - ((y - y0) / (y1 - y0)) * (H - T - B);
@@ -168,7 +168,7 @@ export function lineChart(canvas, series, opts = {}) {
     ctx.strokeStyle = COLORS.grid; ctx.beginPath(); ctx.moveTo(L, v(y)); ctx.lineTo(W - R, v(y)); ctx.stroke();
     ctx.fillText(+y.toPrecision(4) + "", L - 6, v(y) + 4);
   }
-  const xs_ = niceStep(x1 - x0, 8);
+  const xs_ = opts.integerX ? Math.max(1, Math.round(niceStep(x1 - x0, 8))) : niceStep(x1 - x0, 8);
   ctx.textAlign = "center";
   for (let x = Math.ceil(x0 / xs_) * xs_; x <= x1; x += xs_) ctx.fillText(+x.toPrecision(4) + "", u(x), H - B + 16);
   let drawn = 0, legendX = L + 8;
@@ -194,8 +194,9 @@ export function lineChart(canvas, series, opts = {}) {
     }
     if (s.label) {
       ctx.textAlign = "left"; ctx.font = "13px system-ui, sans-serif";
-      ctx.fillRect(legendX, T + 8, 14, 3);
-      ctx.fillText(s.label, legendX + 18, T + 13);
+      if (s.dash) { for (let i = 0; i < 14; i += 6) ctx.fillRect(legendX + i, T - 12, 4, 3); }
+      else ctx.fillRect(legendX, T - 12, 14, 3);
+      ctx.fillText(s.label, legendX + 18, T - 7);
       legendX += 24 + ctx.measureText(s.label).width + 14;
     }
   }
