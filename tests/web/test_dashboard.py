@@ -82,28 +82,15 @@ class Server:
             time.sleep(0.2)
 
 
-@pytest.fixture(scope="module")
-def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
-    root = tmp_path_factory.mktemp("dashboard")
-    (root / "protocols").mkdir()
+def _start_server(root: Path, port: int) -> Server:
+    """``rehabarm serve`` on `port` with the tiny protocol and a database in `root`."""
+    (root / "protocols").mkdir(exist_ok=True)
     (root / "protocols" / "tiny.toml").write_text(TINY_PROTOCOL, encoding="utf-8")
-    port = _free_port()
-    command = [
-        sys.executable,
-        "-c",
-        "from rehabarm.cli import main; main()",
-        "serve",
-        "--port",
-        str(port),
-        "--db",
-        f"sqlite:///{root / 'dash.db'}",
-        "--device",
-        "sim",
-        "--protocols",
-        str(root / "protocols"),
-    ]
-    log = (root / "server.log").open("w")
-    process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, text=True)
+    command = [sys.executable, "-c", "from rehabarm.cli import main; main()", "serve"]
+    command += ["--port", str(port), "--db", f"sqlite:///{root / 'dash.db'}", "--device", "sim"]
+    command += ["--protocols", str(root / "protocols")]
+    with (root / "server.log").open("a") as log:
+        process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, text=True)
     base = f"http://127.0.0.1:{port}"
     until = time.monotonic() + 60
     while True:
@@ -113,21 +100,29 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
         try:
             with urllib.request.urlopen(base + "/api/health", timeout=2) as answer:
                 if answer.status == 200:
-                    break
+                    return Server(base, process)
         except OSError:
             pass
         if time.monotonic() > until:
             process.kill()
             pytest.fail(f"rehabarm serve did not answer:\n{(root / 'server.log').read_text()}")
         time.sleep(0.2)
-    yield Server(base, process)
-    process.terminate()
+
+
+def _stop_server(server: Server) -> None:
+    server.process.terminate()
     try:
-        process.wait(timeout=15)
+        server.process.wait(timeout=15)
     except subprocess.TimeoutExpired:
-        process.kill()
-        process.wait()
-    log.close()
+        server.process.kill()
+        server.process.wait()
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
+    running = _start_server(tmp_path_factory.mktemp("dashboard"), _free_port())
+    yield running
+    _stop_server(running)
 
 
 @pytest.fixture(scope="module")
@@ -344,3 +339,59 @@ def test_page_works_offline_and_sends_the_csrf_header(page: Page, server: Server
     changing = [r for r in requests if r.method in ("POST", "PUT", "DELETE")]
     assert changing, "the e-stop sent no request"
     assert all(r.headers.get("x-rehabarm-request") == "1" for r in changing)
+
+
+def test_connection_lost_then_reconnected(browser: Browser, tmp_path: Path, artifacts: Path):
+    port = _free_port()
+    first = _start_server(tmp_path, port)
+    page = browser.new_page()
+    try:
+        page.goto(first.base + "/")
+        expect(page.locator("#link-status")).to_have_text("live", timeout=10_000)
+        _stop_server(first)
+        expect(page.locator("#banners")).to_contain_text("Connection to the server lost")
+        expect(page.locator("#link-status")).to_have_text("connection lost")
+        page.screenshot(path=artifacts / "dashboard_connection_lost.png")
+        second = _start_server(tmp_path, port)
+        try:
+            expect(page.locator("#link-status")).to_have_text("live", timeout=15_000)
+            expect(page.locator("#banners")).not_to_contain_text("Connection to the server lost")
+        finally:
+            _stop_server(second)
+    finally:
+        page.close()
+
+
+def test_device_lost_is_shown(page: Page, server: Server, tmp_path: Path, artifacts: Path):
+    server.wait_idle()
+    subject = _subject(server, "S04")
+    port = _free_port()  # a free TCP port number is as good as any for UDP here
+    command = [sys.executable, "-c", "from rehabarm.cli import main; main()", "emulate"]
+    command += ["--port", str(port)]
+    with (tmp_path / "emulator.log").open("w") as log:
+        emulator = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
+    try:
+        until = time.monotonic() + 30
+        while "rehabarm emulator on" not in (tmp_path / "emulator.log").read_text():
+            assert emulator.poll() is None, (tmp_path / "emulator.log").read_text()
+            assert time.monotonic() < until, "the emulator did not start"
+            time.sleep(0.1)
+        page.click("nav a[data-view=session]")
+        form = page.locator("#session-form")
+        expect(form.locator("select[name=protocol] option[value=tiny]")).to_have_count(1)
+        form.locator("select[name=subject_id]").select_option(str(subject["id"]))
+        form.locator("select[name=protocol]").select_option("tiny")
+        form.locator("select[name=device_kind]").select_option("udp")
+        form.locator("input[name=udp]").fill(f"udp://127.0.0.1:{port}")
+        page.click("#session-start")
+        expect(page.locator("#session-error")).to_be_hidden()
+        expect(page.locator("#state-badge")).to_have_text("running", timeout=30_000)
+        emulator.terminate()  # the robot goes silent mid-round
+        banners = page.locator("#banners")
+        expect(banners).to_contain_text("Device lost", timeout=30_000)
+        expect(banners).to_contain_text("DeviceLinkLost")
+        page.screenshot(path=artifacts / "dashboard_device_lost.png", full_page=True)
+        server.wait_idle()
+    finally:
+        emulator.terminate()
+        emulator.wait(timeout=30)

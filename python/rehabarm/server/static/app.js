@@ -347,6 +347,7 @@ async function startSession(event) {
     const r = await api("POST", "/api/sessions", body);
     showError("session-error", null);
     unbanner("session");
+    unbanner("device");
     $("events").replaceChildren();
     model.live.profile = {};
     model.live.trails = { left: [], right: [] };
@@ -459,7 +460,7 @@ const HANDLERS = {
     else if (msg.status === "finished") {
       banner("session", "info", `Session ${msg.session_id} finished.`, { label: "See results", run: () => { location.hash = "#results"; showResult(msg.session_id); } });
     } else unbanner("session");
-    if (msg.status !== "running") { model.live.frame = null; unbanner("device"); }
+    if (msg.status !== "running") model.live.frame = null; // a device-lost banner stays: the cause
     model.dirty.header = model.dirty.live = true;
     refreshCurrent();
   },
