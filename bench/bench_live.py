@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import socket
 import subprocess
 import sys
@@ -135,6 +136,15 @@ def serve(root: Path) -> tuple[subprocess.Popen[bytes], str]:
     raise SystemExit(f"rehabarm serve did not start:\n{(root / 'server.log').read_text()}")
 
 
+def process_cpu_s(pid: int) -> float:
+    """CPU seconds (user + system) of process `pid` so far (/proc; NaN elsewhere)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return float("nan")
+
+
 def summary(samples: dict[str, Any], seconds: float) -> dict[str, float]:
     lat = np.asarray(samples["latency_ms"], dtype=float)
     server = np.asarray(samples["server_ms"], dtype=float)
@@ -160,7 +170,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         process, base = serve(Path(tmp))
         try:
-            record = run(base, args.seconds)
+            record = run(base, args.seconds, process.pid)
         finally:
             process.terminate()
             process.wait(timeout=30)
@@ -175,11 +185,12 @@ def main() -> None:
     print(
         f"polling / WebSocket: median {record['ratio_median']:.2f}, p99 {record['ratio_p99']:.2f}"
         f"; goal < 100 ms: {'met' if ws['p99_ms'] < 100 else 'NOT met'} (p99); "
-        f"other processes {100 * record['other_cpu_share']:.0f} % CPU; {path}"
+        f"machine CPU {100 * record['machine_busy_share']:.0f} % busy, the server's part "
+        f"{100 * record['server_cpu_share']:.0f} %; {path}"
     )
 
 
-def run(base: str, seconds: float) -> dict[str, Any]:
+def run(base: str, seconds: float, server_pid: int) -> dict[str, Any]:
     subject = call(base, "POST", "/api/subjects", {"pseudonym": "bench", "height_mm": 1765})
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
@@ -191,11 +202,13 @@ def run(base: str, seconds: float) -> dict[str, Any]:
             "document.getElementById('state-badge').textContent === 'running'", timeout=60_000
         )
         page.wait_for_timeout(2000)  # past the first round's start
-        start = benchlib.cpu_seconds()
+        machine0, server0 = benchlib.cpu_seconds()[0], process_cpu_s(server_pid)
         began = time.monotonic()
         ws = page.evaluate(WEBSOCKET_JS, seconds)
         poll = page.evaluate(POLLING_JS, seconds)
         wall_s = time.monotonic() - began
+        machine_s = benchlib.cpu_seconds()[0] - machine0
+        server_s = process_cpu_s(server_pid) - server0
         drawn = int(page.locator("#live-canvas").get_attribute("data-frames") or 0)
         state = call(base, "GET", "/api/sessions/current")
         version = browser.version
@@ -211,7 +224,11 @@ def run(base: str, seconds: float) -> dict[str, Any]:
         "polling_requests": poll["requests"],
         "polling_empty": poll["empty"],
         "dashboard_frames_drawn_by_page": drawn,
-        "other_cpu_share": benchlib.other_cpu_share(start, wall_s),
+        # shares of the machine's CPU (all cores) during the measurements: all of it busy, and
+        # the server's part (its simulated robot at 1 kHz included); the rest is Chromium,
+        # this script and whatever else ran
+        "machine_busy_share": machine_s / (wall_s * (os.cpu_count() or 1)),
+        "server_cpu_share": server_s / (wall_s * (os.cpu_count() or 1)),
     }
     record["ratio_median"] = record["polling"]["median_ms"] / record["websocket"]["median_ms"]
     record["ratio_p99"] = record["polling"]["p99_ms"] / record["websocket"]["p99_ms"]
