@@ -506,7 +506,8 @@ class SessionRunner:
             if not self.operator:
                 raise SessionError(f"round {planned.index}: e-stop")
             self._resume.clear()
-            while not self._resume.wait(0.05):
+            # a stop asked before this wait began (while the round ran out) is not lost
+            while not self._resume.wait(0.05) and not self._stop_requested.is_set():
                 loop.heartbeat()
                 loop.drain()
             if self._stop_requested.is_set():

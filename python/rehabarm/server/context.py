@@ -14,7 +14,7 @@ from typing import Any
 from fastapi import HTTPException
 
 from rehabarm import __version__
-from rehabarm.errors import ConfigError, InputError, StoreError
+from rehabarm.errors import ConfigError, InputError
 from rehabarm.protocol import (
     PAPER_TARGETS_LEFT_MM,
     ProtocolSource,
@@ -153,7 +153,7 @@ class Context:
         )
 
     def operator_event(self, command: str) -> None:
-        """Store and stream an operator's command as an event (never failing the command)."""
+        """Stream an operator's command as an event, and have the session thread store it."""
         now = self.hub.state()
         session_id = now["session_id"]
         if session_id is None:
@@ -162,10 +162,7 @@ class Context:
         cause = {"estop": "EStop"}.get(command, command.capitalize())
         event = EventRecord(t, now["stored_round"], "operator", cause, {"source": "dashboard"})
         self.hub.publish_soon(event_message(event).model_dump_json())
-        try:
-            self.store.add_event(session_id, event)
-        except (InputError, StoreError) as exc:  # the session ended meanwhile
-            log.warning("operator event %s not stored: %s", cause, exc)
+        self.manager.operator_event(event)
 
     def report(self, session_id: int) -> Path:
         """The folder of a session's report, written once (409 while the session runs)."""

@@ -8,18 +8,23 @@ database (SQLAlchemy's engine is shared by no thread but the session's; SQLite i
 the server read meanwhile).
 
 The subject's row is the dashboard's (its config also holds ``fm_ue``): the runner's
-``ensure_subject`` is answered with that row's id rather than overwriting it.
+``ensure_subject`` is answered with that row's id rather than overwriting it. The operator's
+commands are stored as events by the session thread too (at its next live callback, and before
+the session is closed), so that the session's writes never wait on the server's.
 """
 
 from __future__ import annotations
 
 import logging
+import queue
 import threading
+import time
 from collections.abc import Mapping
 from typing import Any
 
-from rehabarm.errors import CommandRefusedError, InputError, SessionError
+from rehabarm.errors import CommandRefusedError, InputError, RehabarmError, SessionError
 from rehabarm.protocol import ProtocolSource
+from rehabarm.records import EventRecord
 from rehabarm.server.live import LiveHub
 from rehabarm.session import SessionRunner
 from rehabarm.setup import Setup
@@ -48,6 +53,20 @@ class _SessionStore:
         self._subject_id = subject_id
         self._started = started
         self.session_id: int | None = None
+        self.pending: queue.SimpleQueue[EventRecord] = queue.SimpleQueue()
+
+    def store_pending(self) -> None:
+        """Store the operator's events queued so far (the session thread)."""
+        while self.session_id is not None:
+            try:
+                event = self.pending.get_nowait()
+            except queue.Empty:
+                return
+            self._store.add_event(self.session_id, event)
+
+    def finish_session(self, *args: Any, **kwargs: Any) -> None:
+        self.store_pending()
+        self._store.finish_session(*args, **kwargs)
 
     def ensure_subject(self, pseudonym: str, config: dict[str, Any]) -> int:
         return self._subject_id
@@ -74,6 +93,23 @@ class SessionManager:
         self.status: str | None = None  #: running, finished or aborted (the latest session)
         self.reason = ""
         self._lock = threading.Lock()
+        self._store: _SessionStore | None = None
+
+    def _live(self, kind: str, data: Any) -> None:
+        """The runner's live callback: the hub, then the operator's events to store."""
+        self.hub.on_live(kind, data)
+        store = self._store
+        if store is not None:
+            try:
+                store.store_pending()
+            except RehabarmError as exc:  # never the session's end: logged
+                log.warning("operator event not stored: %s", exc)
+
+    def operator_event(self, event: EventRecord) -> None:
+        """Queue an operator's event for the session thread to store."""
+        store = self._store
+        if store is not None:
+            store.pending.put(event)
 
     @property
     def running(self) -> bool:
@@ -104,7 +140,7 @@ class SessionManager:
                 fm_ue=dict(fm_ue),
                 workspaces=workspaces,
                 realtime=True,
-                live=self.hub.on_live,
+                live=self._live,
                 operator=True,
             )
             started = threading.Event()
@@ -137,7 +173,7 @@ class SessionManager:
         try:
             store = open_store(self.db_url, recover=False)
             wrapped = _SessionStore(store, subject_id, started)
-            runner.store = wrapped
+            runner.store = self._store = wrapped
             original = wrapped.start_session
 
             def start_session(*args: Any, **kwargs: Any) -> int:
@@ -159,6 +195,7 @@ class SessionManager:
             self.status, self.reason = status, reason
             started.set()
             self.hub.end(self.session_id, status, reason)
+            self._store = None
             if store is not None:
                 store.close()
 
@@ -183,12 +220,30 @@ class SessionManager:
                 raise CommandRefusedError(
                     f"reset clears a fault, and the supervisor is {state or 'not started'}"
                 )
+            answer = runner.command("reset")
+            threading.Thread(
+                target=self._repeat_reset, args=(runner,), name="rehabarm-reset", daemon=True
+            ).start()
+            return answer
         try:
             return runner.command(name)
         except InputError:
             raise
         except SessionError as exc:  # the loop ended between the check and the command
             raise SessionError(f"{name}: {exc}") from None
+
+    def _repeat_reset(self, runner: SessionRunner, within_s: float = 30.0) -> None:
+        """Repeat a reset until the fault has cleared: the runner starts waiting for one only
+        once the faulted round has run out, and a reset before that would be lost."""
+        until = time.monotonic() + within_s
+        while time.monotonic() < until and self.runner is runner and self.running:
+            time.sleep(0.2)
+            if self.hub.state()["state"] != "fault":
+                return
+            try:
+                runner.command("reset")
+            except SessionError:  # the loop has ended
+                return
 
     def join(self, timeout_s: float | None = None) -> None:
         """Wait for the session thread (tests, shutdown)."""

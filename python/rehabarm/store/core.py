@@ -129,7 +129,7 @@ class Store:
         rows.check_dict(config, "subject config")
         doc = to_document(config, "subject config")
         now = rows.utcnow()
-        with self._errors(f"storing subject {pseudonym}"), self.engine.begin() as conn:
+        with self._errors(f"storing subject {pseudonym}"), self._write() as conn:
             row = conn.execute(
                 sa.select(subjects.c.id, subjects.c.config).where(subjects.c.pseudonym == pseudonym)
             ).first()
@@ -150,7 +150,7 @@ class Store:
         """Store a new subject; its id. InputError if the pseudonym is taken or not a code."""
         _check_pseudonym(pseudonym)
         rows.check_dict(config, "subject config")
-        with self._errors(f"storing subject {pseudonym}"), self.engine.begin() as conn:
+        with self._errors(f"storing subject {pseudonym}"), self._write() as conn:
             return subjects_sql.add(conn, self.url, pseudonym, config)
 
     def update_subject(self, subject_id: int, pseudonym: str, config: dict[str, Any]) -> None:
@@ -160,14 +160,14 @@ class Store:
         """
         _check_pseudonym(pseudonym)
         rows.check_dict(config, "subject config")
-        with self._errors(f"updating subject {subject_id}"), self.engine.begin() as conn:
+        with self._errors(f"updating subject {subject_id}"), self._write() as conn:
             subjects_sql.update(conn, self.url, subject_id, pseudonym, config)
 
     def ensure_setup(self, config: dict[str, Any]) -> int:
         """The id of the setup with this config (same config hash, same row)."""
         rows.check_dict(config, "setup config")
         digest = config_hash(config)
-        with self._errors("storing the setup"), self.engine.begin() as conn:
+        with self._errors("storing the setup"), self._write() as conn:
             found = conn.execute(
                 sa.select(setups.c.id).where(setups.c.config_hash == digest)
             ).scalar()
@@ -197,7 +197,7 @@ class Store:
         if seed is not None and not (isinstance(seed, int) and -(2**63) <= seed < 2**63):
             raise InputError(f"seed {seed!r}: expected None or an integer of 64 bits")
         pid = os.getpid()
-        with self._errors("starting a session"), self.engine.begin() as conn:
+        with self._errors("starting a session"), self._write() as conn:
             for table, key in ((subjects, subject_id), (setups, setup_id)):
                 if conn.execute(sa.select(table.c.id).where(table.c.id == key)).first() is None:
                     raise InputError(f"{self.url}: no {table.name[:-1]} with id {key!r}")
@@ -237,7 +237,7 @@ class Store:
         if session_id in self._writers:
             self._writers[session_id].flush()
         what = f"storing round {record.index} of session {session_id}"
-        with self._errors(what), self.engine.begin() as conn:
+        with self._errors(what), self._write() as conn:
             exists = conn.execute(
                 sa.select(rounds.c.id).where(
                     rounds.c.session_id == session_id, rounds.c.round_index == record.index
@@ -273,7 +273,7 @@ class Store:
             raise InputError(f"event kind {event.kind!r}: expected fault, operator or session")
         rows.check_dict(event.values, "event values")
         self._running(session_id)
-        with self._errors(f"storing an event of session {session_id}"), self.engine.begin() as conn:
+        with self._errors(f"storing an event of session {session_id}"), self._write() as conn:
             self._insert_event(conn, session_id, event)
 
     def finish_session(
@@ -285,7 +285,7 @@ class Store:
         self._running(session_id)
         if session_id in self._writers:
             self._writers[session_id].close()
-        with self._errors(f"finishing session {session_id}"), self.engine.begin() as conn:
+        with self._errors(f"finishing session {session_id}"), self._write() as conn:
             conn.execute(
                 sa.update(sessions)
                 .where(sessions.c.id == session_id)
@@ -300,7 +300,7 @@ class Store:
         """
         host = socket.gethostname()
         found = []
-        with self._errors("recovering sessions of ended processes"), self.engine.begin() as conn:
+        with self._errors("recovering sessions of ended processes"), self._write() as conn:
             stale = conn.execute(
                 sa.select(sessions.c.id, sessions.c.pid, sessions.c.process_start).where(
                     sessions.c.status == "running", sessions.c.hostname == host
@@ -452,6 +452,17 @@ class Store:
         return f"Store({self.url!r})"
 
     # -- helpers -------------------------------------------------------------------------
+
+    @contextlib.contextmanager
+    def _write(self) -> Iterator[sa.Connection]:
+        """A write transaction. On SQLite it begins IMMEDIATE: one that reads before it writes
+        then waits for another connection's write (busy_timeout) instead of failing at once
+        with "database is locked" (a deferred one cannot upgrade past a newer commit)."""
+        with self.engine.connect() as conn:
+            if conn.dialect.name == "sqlite":
+                conn.execution_options(sqlite_begin="BEGIN IMMEDIATE")
+            with conn.begin():
+                yield conn
 
     @contextlib.contextmanager
     def _errors(self, doing: str) -> Iterator[None]:

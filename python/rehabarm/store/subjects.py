@@ -14,7 +14,7 @@ import sqlalchemy as sa
 
 from rehabarm.errors import InputError
 from rehabarm.store import rows
-from rehabarm.store.schema import subjects, to_document
+from rehabarm.store.schema import subjects
 
 __all__ = ["StoredSubject", "add", "get", "listing", "update"]
 
@@ -60,11 +60,10 @@ def get(conn: sa.Connection, url: str, subject_id: int) -> StoredSubject:
 def add(conn: sa.Connection, url: str, pseudonym: str, config: dict[str, Any]) -> int:
     _taken(conn, url, pseudonym)
     now = rows.utcnow()
-    doc = to_document(config, "subject config")
     return int(
         conn.execute(
             sa.insert(subjects).returning(subjects.c.id),
-            {"pseudonym": pseudonym, "config": doc, "created_utc": now, "updated_utc": now},
+            {"pseudonym": pseudonym, "config": config, "created_utc": now, "updated_utc": now},
         ).scalar_one()
     )
 
@@ -79,7 +78,7 @@ def update(
         .where(subjects.c.id == subject_id)
         .values(
             pseudonym=pseudonym,
-            config=to_document(config, "subject config"),
+            config=config,
             updated_utc=rows.utcnow(),
         )
     )
