@@ -294,14 +294,13 @@ def test_estop_latches_a_fault_and_reset_goes_on(page: Page, server: Server, art
     expect(badge).to_have_text("fault", timeout=2_000)
     expect(page.locator("#banners")).to_contain_text("Fault latched")
     assert server.get("/api/sessions/current")["state"] == "fault"
-    # The runner plays the faulted round out before it waits for the reset (a reset pressed
-    # before that is not kept: session.py's _recover clears it), so wait for that round.
-    expect(page.locator("#events")).to_contain_text("faulted", timeout=10_000)
+    page.wait_for_timeout(300)
     expect(badge).to_have_text("fault")  # the fault holds: frames keep saying so
     stalled = page.locator("#left-pos").inner_text()
     round_at_fault = _round_shown(page)
     page.screenshot(path=artifacts / "dashboard_estop.png", full_page=True)
-    page.click("#cmd-reset")
+    page.click("#cmd-reset")  # while the faulted round runs out: the server keeps the reset
+    expect(page.locator("#events")).to_contain_text("faulted", timeout=10_000)
     expect(badge).to_have_text("running", timeout=15_000)
     expect(page.locator("#banners")).not_to_contain_text("Fault latched")
     page.wait_for_function(

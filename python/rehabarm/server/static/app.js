@@ -131,7 +131,7 @@ function renderHeader() {
   } else {
     unbanner("fault");
     model.faultCause = null;
-    if (model.resetHint) { showError("cmd-error", null); model.resetHint = false; }
+    unbanner("reset");
   }
   const running = Boolean(c && c.running);
   $("cmd-pause").disabled = !(running && state === "running");
@@ -362,13 +362,8 @@ async function command(name) {
   try {
     const r = await api("POST", `/api/sessions/current/${name}`);
     showError("cmd-error", null);
-    if (name === "reset") {
-      // A reset is taken once the faulted round has ended; say so if the fault outlasts it.
-      setTimeout(() => {
-        if (safetyState() !== "fault") return;
-        showError("cmd-error", new Error("The fault is still latched: when its round has ended, press Reset again."));
-        model.resetHint = true;
-      }, 4000);
+    if (name === "reset" && safetyState() === "fault") {
+      banner("reset", "info", "Reset requested: the session goes on once the faulted round has run out and the cause is gone.");
     }
     addEvent({ kind: "operator", cause: name, time_s: null, round: null, values: { answer: r.state } });
   } catch (err) {
