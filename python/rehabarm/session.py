@@ -445,6 +445,7 @@ class SessionRunner:
             loop.set_coupling(leader if phase.is_mirror else None)
             if loop.mode != "stepped":
                 loop.drain()  # real time: what came between rounds belongs to no round
+            self._resume.clear()  # an operator's reset from now on counts, even mid-round
             loop.begin_round(planned.index)
             rows = self._run_ticks(
                 loop, round(planned.duration_s * loop.rate_hz), self._sink(index)
@@ -518,8 +519,7 @@ class SessionRunner:
         if cause == "EStop":
             if not self.operator:
                 raise SessionError(f"round {planned.index}: e-stop")
-            self._resume.clear()
-            # a stop asked before this wait began (while the round ran out) is not lost
+            # a reset or a stop asked before this wait began (while the round ran out) counts
             while not self._resume.wait(0.05) and not self._stop_requested.is_set():
                 loop.heartbeat()
                 loop.drain()

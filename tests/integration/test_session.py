@@ -474,6 +474,19 @@ def test_operator_estop_waits_for_reset_then_the_round_runs_again(tmp_path: Path
     assert [r.status for r in result.rounds] == ["faulted", "done", "done"]
     assert [(e.kind, e.cause) for e in result.events] == [("fault", "EStop")]
 
+    # a reset pressed at once, while the faulted round still runs out, is not lost
+    early = SessionRunner(protocol, subject, workspaces=spaces, realtime=True, operator=True)
+    thread = threading.Thread(target=lambda: out.setdefault("early", early.run()))
+    thread.start()
+    deadline = time.monotonic() + 10.0
+    while early.loop is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    time.sleep(0.3)
+    assert early.command("estop") == "fault"
+    early.command("reset")
+    thread.join(20.0)
+    assert [r.status for r in out["early"].rounds] == ["faulted", "done", "done"]
+
     stopping = SessionRunner(protocol, subject, workspaces=spaces, realtime=True, operator=True)
     thread = threading.Thread(
         target=lambda: out.setdefault("stopped", _run_expecting_abort(stopping))
