@@ -25,8 +25,8 @@ from pathlib import Path
 import benchlib
 from rehabarm import Setup, Subject, _core, build_workspaces
 from rehabarm.demo import DEMO_HEIGHTS_MM
+from rehabarm.plan import plan_rounds
 from rehabarm.protocol import read_protocol
-from rehabarm.session import plan_rounds
 from rehabarm.sim import core_bench
 
 

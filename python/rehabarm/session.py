@@ -34,90 +34,21 @@ from numpy.typing import NDArray
 from rehabarm import __version__
 from rehabarm.constraint import EtaLearner, RepulsiveField
 from rehabarm.control import LIMIT_KEYS, ControlLoop
-from rehabarm.desired import DesiredIndicators
 from rehabarm.difficulty import DifficultyController
 from rehabarm.errors import CommandRefusedError, InputError, SessionError
-from rehabarm.indicators import Indicators, measure
-from rehabarm.protocol import Phase, Protocol
+from rehabarm.indicators import measure
+from rehabarm.plan import PlannedRound, plan_rounds, reach_errors, start_point
+from rehabarm.protocol import Protocol
 from rehabarm.records import INDICATOR_KEYS, SAMPLE_SCHEMA, EventRecord, RoundRecord, SideRound
 from rehabarm.setup import Setup
-from rehabarm.sim import REST, task_tuple, trace_path
+from rehabarm.sim import REST
 from rehabarm.subject import SIDES, Subject
 from rehabarm.workspace import Workspace, build_workspaces
 
-__all__ = ["PlannedRound", "SessionResult", "SessionRunner", "plan_rounds", "reach_errors"]
+__all__ = ["SessionResult", "SessionRunner"]
 
-TRACE_START_S = 0.2  #: a trace starts this long after its round, the hand at rest first
 LET_GO_ROUND = 2**32 - 1  #: a round past any schedule: the simulated subject rests
 Columns = dict[str, NDArray[Any]]
-
-
-@dataclass(frozen=True)
-class PlannedRound:
-    """One round as planned from the protocol: its phase, tasks per side and length."""
-
-    index: int
-    phase: Phase
-    level: int | None
-    tasks: tuple[tuple, tuple]  #: (left, right) as the core takes them
-    duration_s: float
-    movement_s: tuple[float, float]  #: when the movement is meant to happen, round time [s]
-
-
-def plan_rounds(
-    protocol: Protocol, workspaces: Mapping[str, Workspace], first_index: int = 0
-) -> list[PlannedRound]:
-    """Every round of the protocol with each side's task (reaches alternate direction; a
-    trace tours the boundary ``trace_inset_mm`` inside it, left as the phase says, right
-    mirrored)."""
-    levels = {p.name: i for i, p in enumerate(protocol.difficulty_levels())}
-    out: list[PlannedRound] = []
-    for phase in protocol.phases:
-        desired = protocol.desired(phase)
-        paths = {}
-        if not phase.is_reach:
-            inset = (phase.trace_inset_mm or 0.0) * 1e-3
-            paths = {s: trace_path(workspaces[s], inset, phase.clockwise(s)) for s in SIDES}
-        for r in range(phase.rounds):
-            tasks = []
-            if phase.is_reach:
-                assert desired is not None
-                for side in SIDES:
-                    a, b = phase.targets_m(side)
-                    frm, to = (a, b) if r % 2 == 0 else (b, a)
-                    tasks.append(task_tuple("reach", [frm, to], desired.duration_s, 0.0))
-                movement = (0.0, desired.duration_s)
-            else:
-                speed = (phase.trace_speed_mm_s or 100.0) * 1e-3
-                for side in SIDES:
-                    tasks.append(task_tuple("trace", paths[side], speed, TRACE_START_S))
-                length = max(_closed_length(paths[s]) for s in SIDES)
-                movement = (TRACE_START_S, TRACE_START_S + length / speed)
-            out.append(
-                PlannedRound(
-                    index=first_index + len(out),
-                    phase=phase,
-                    level=levels.get(phase.name),
-                    tasks=(tasks[0], tasks[1]),
-                    duration_s=movement[1] + phase.rest_s,
-                    movement_s=movement,
-                )
-            )
-    return out
-
-
-def reach_errors(desired: DesiredIndicators, measured: Indicators) -> list[float]:
-    """The errors of Eq 20, ``x = desired - measured``: peak speed [m/s], smoothness,
-    duration [s]."""
-    return [float(getattr(desired, key) - getattr(measured, key)) for key in INDICATOR_KEYS]
-
-
-def _closed_length(path: NDArray[np.float64]) -> float:
-    return float(np.linalg.norm(np.diff(np.vstack([path, path[:1]]), axis=0), axis=1).sum())
-
-
-def _start_point(task: tuple) -> list[float]:
-    return list(task[1][0]) if task[0] != "rest" else [0.0, 0.0]
 
 
 @dataclass
@@ -228,7 +159,7 @@ class SessionRunner:
         """The loop of the session's device, or (`in_silico`) of the virtual subject, stepped."""
         p = self.protocol
         first = rounds[0].tasks if rounds else (REST, REST)
-        start = [[*_start_point(first[h]), self.setup.plane_z_m] for h in range(2)]
+        start = [[*start_point(first[h]), self.setup.plane_z_m] for h in range(2)]
         device = "sim" if in_silico else self.device
         simulated = device == "sim"
         return ControlLoop(
