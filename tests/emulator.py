@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import os
 import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 EXE = str(Path(sys.executable).with_name("rehabarm"))
@@ -38,12 +38,16 @@ def start_emulator(duration_s: float) -> tuple[subprocess.Popen[str], int, str]:
         stderr=subprocess.PIPE,
         text=True,
     )
-    assert proc.stderr is not None
-    banner = proc.stderr.readline()  # printed just before the socket is bound
-    for _ in range(10_000):
-        if port_taken(port):
-            break
-        assert proc.poll() is None, "the emulator ended before it listened"
-        os.sched_yield()
-    assert port_taken(port), "the emulator never listened"
+    try:
+        assert proc.stderr is not None
+        banner = proc.stderr.readline()  # printed just before the socket is bound
+        deadline = time.monotonic() + 10.0  # a loaded machine can take a while
+        while not port_taken(port):
+            assert proc.poll() is None, "the emulator ended before it listened"
+            assert time.monotonic() < deadline, "the emulator never listened"
+            time.sleep(0.005)
+    except BaseException:
+        proc.kill()
+        proc.communicate(timeout=10)
+        raise
     return proc, port, banner
