@@ -203,14 +203,18 @@ class SampleWriter:
 
 
 def compact_round(conn: sa.Connection, session_id: int, round_index: int) -> None:
-    """Merge the chunks of one round into one (inside the caller's transaction)."""
+    """Merge the chunks of one round into one, compressed (inside the caller's transaction).
+
+    A round that came as one chunk (a simulated round arrives whole) is compressed too: the
+    live chunks are not, to keep the writer cheap.
+    """
     c = sample_chunks.c
     found = conn.execute(
         sa.select(c.id, c.seq, c.first_t_s, c.data)
         .where(c.session_id == session_id, c.round == round_index)
         .order_by(c.seq)
     ).all()
-    if len(found) < 2:
+    if not found:
         return
     table = pa.concat_tables(decode_chunk(r.data) for r in found)
     conn.execute(sa.delete(sample_chunks).where(c.id.in_([r.id for r in found])))
