@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from rich import box
 from rich.console import Console
 from rich.progress import Progress
 from rich.table import Table
@@ -155,17 +156,15 @@ def _fmt(value: Any, spec: str) -> str:
 
 
 def _table(subjects: list[dict[str, Any]]) -> Table:
-    table = Table(title="The paper's experiments in silico (virtual healthy subjects)")
-    for column in (
-        "subject",
-        "side",
-        "eta final (rounds)",
-        "k per level",
-        "RMSE peak speed (mm/s)",
-        "RMSE smoothness",
-        "RMSE duration (s)",
-        "t-test p (min)",
-    ):
+    table = Table(
+        title="The paper's experiments in silico (virtual healthy subjects)",
+        caption="eta (n): learned, in n rounds; RMSE of P peak speed, S smoothness, D duration "
+        "(Eq 12-14); min p: the smallest p of the paired t-tests of the hand force between "
+        "the levels",
+        box=box.SIMPLE_HEAD,
+        pad_edge=False,
+    )
+    for column in ("subject", "side", "eta (n)", "k per level", "P mm/s", "S", "D s", "min p"):
         table.add_column(column)
     for s in subjects:
         rmse = s["rmse"] or {}
@@ -176,7 +175,7 @@ def _table(subjects: list[dict[str, Any]]) -> Table:
                 f"{s['height_mm']:.0f} mm",
                 side,
                 f"{_fmt(s['eta_final'][side], '.0f')} ({_fmt(s['eta_rounds'][side], 'd')})",
-                ", ".join(f"{k:.3f}" for k in ks),
+                " ".join(f"{k:.3f}" for k in ks),
                 _fmt(rmse.get("peak_speed_mm_s"), ".1f"),
                 _fmt(rmse.get("smoothness"), ".3f"),
                 _fmt(rmse.get("duration_s"), ".3f"),
