@@ -2,13 +2,12 @@
 #![allow(clippy::expect_used, clippy::unwrap_used, clippy::panic)] // tests may panic
 #![allow(unsafe_code)] // the counting allocator of the zero-allocation test only
 
+mod common;
+
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
-use rehabarm_core::{
-    AxisParams, Controller, ControllerConfig, LevelMapping, Polygon, SafetyLimits, SafetyState,
-    Supervisor, TickSample,
-};
+use rehabarm_core::{Controller, SafetyState, TickSample};
 use rehabarm_sim::{SimDevice, SubjectParams, Task, VirtualSubject};
 
 struct Counting;
@@ -30,49 +29,7 @@ static GLOBAL: Counting = Counting;
 const LEFT_START: [f64; 2] = [-0.400, 0.200];
 const LEFT_END: [f64; 2] = [-0.230, 0.050];
 
-fn square(cx: f64, cy: f64, half: f64) -> Polygon {
-    Polygon::new(
-        &[
-            [cx - half, cy - half],
-            [cx + half, cy - half],
-            [cx + half, cy + half],
-            [cx - half, cy + half],
-        ],
-        [cx, cy],
-    )
-    .unwrap()
-}
-
 fn setup(k: f64, seed: u64, params: SubjectParams) -> (Controller, SimDevice) {
-    let travel = [
-        [[-0.7, -0.02], [-0.3, 0.28], [-0.1, 0.1]],
-        [[0.02, 0.7], [-0.3, 0.28], [-0.1, 0.1]],
-    ];
-    let limits = SafetyLimits {
-        max_force_n: 80.0,
-        max_speed_m_s: 1.0,
-        sensor_range_n: 200.0,
-        max_sample_age_s: 0.005,
-        device_timeout_s: 0.01,
-        session_timeout_s: 1.0,
-        small_force_n: 3.0,
-        ramp_s: 0.05,
-        walls: [
-            Some(square(-0.33, 0.1, 0.32)),
-            Some(square(0.33, 0.1, 0.32)),
-        ],
-        travel_m: travel,
-    };
-    let config = ControllerConfig {
-        boundaries: [square(-0.33, 0.1, 0.3), square(0.33, 0.1, 0.3)],
-        base: AxisParams::new(0.5, 1.0, 0.0, 0.0).unwrap(),
-        mapping: LevelMapping::Compliance,
-        d0_m: 0.1,
-        gain_nm: 1.0,
-        ramp_s: 0.1,
-        k0: [k, k],
-        eta0: [530.0, 530.0],
-    };
     let subjects = [
         VirtualSubject::new(params, seed),
         VirtualSubject::new(params, seed + 1),
@@ -81,9 +38,8 @@ fn setup(k: f64, seed: u64, params: SubjectParams) -> (Controller, SimDevice) {
         [LEFT_START[0], LEFT_START[1], 0.0],
         [-LEFT_START[0], LEFT_START[1], 0.0],
     ];
-    let device = SimDevice::new(subjects, start, travel, 0.002).unwrap();
-    let controller = Controller::new(config, Supervisor::new(limits).unwrap()).unwrap();
-    (controller, device)
+    let device = SimDevice::new(subjects, start, common::TRAVEL, 0.002).unwrap();
+    (common::controller(k), device)
 }
 
 /// Run a reach of `duration` (both sides, mirrored) at level k; return the telemetry.

@@ -3,13 +3,12 @@
 #![allow(clippy::expect_used, clippy::unwrap_used, clippy::panic)] // tests may panic
 #![allow(unsafe_code)] // the counting allocator of this test only
 
+mod common;
+
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
-use rehabarm_core::{
-    AxisParams, Controller, ControllerConfig, CouplingParams, Device, LevelMapping, Polygon,
-    SafetyLimits, SafetyState, Supervisor,
-};
+use rehabarm_core::{Controller, CouplingParams, Device, SafetyState};
 use rehabarm_sim::{SimDevice, SubjectParams, Task, VirtualSubject};
 
 struct Counting;
@@ -44,19 +43,6 @@ const A: [f64; 2] = [-0.400, 0.200];
 const B: [f64; 2] = [-0.230, 0.050];
 const DT: f64 = 0.001;
 
-fn square(cx: f64, cy: f64, half: f64) -> Polygon {
-    Polygon::new(
-        &[
-            [cx - half, cy - half],
-            [cx + half, cy - half],
-            [cx + half, cy + half],
-            [cx - half, cy + half],
-        ],
-        [cx, cy],
-    )
-    .unwrap()
-}
-
 fn mirrored(p: [f64; 2]) -> [f64; 2] {
     [-p[0], p[1]]
 }
@@ -86,46 +72,15 @@ fn schedule() -> Vec<[Task; 2]> {
 }
 
 fn bench(seed: u64) -> (Controller, SimDevice) {
-    let travel = [
-        [[-0.7, -0.02], [-0.3, 0.28], [-0.1, 0.1]],
-        [[0.02, 0.7], [-0.3, 0.28], [-0.1, 0.1]],
-    ];
-    let limits = SafetyLimits {
-        max_force_n: 80.0,
-        max_speed_m_s: 1.0,
-        sensor_range_n: 200.0,
-        max_sample_age_s: 0.005,
-        device_timeout_s: 0.01,
-        session_timeout_s: 1.0,
-        small_force_n: 3.0,
-        ramp_s: 0.05,
-        walls: [
-            Some(square(-0.33, 0.1, 0.32)),
-            Some(square(0.33, 0.1, 0.32)),
-        ],
-        travel_m: travel,
-    };
-    let config = ControllerConfig {
-        boundaries: [square(-0.33, 0.1, 0.3), square(0.33, 0.1, 0.3)],
-        base: AxisParams::new(0.5, 1.0, 0.0, 0.0).unwrap(),
-        mapping: LevelMapping::Compliance,
-        d0_m: 0.1,
-        gain_nm: 1.0,
-        ramp_s: 0.1,
-        k0: [0.08, 0.08],
-        eta0: [530.0, 530.0],
-    };
     let subjects = [
         VirtualSubject::new(SubjectParams::healthy(), seed),
         VirtualSubject::new(SubjectParams::impaired(30.0), seed + 1),
     ];
     let start = [[A[0], A[1], 0.0], [-A[0], A[1], 0.0]];
-    let device = SimDevice::new(subjects, start, travel, 0.002)
+    let device = SimDevice::new(subjects, start, common::TRAVEL, 0.002)
         .unwrap()
         .with_schedule(schedule());
-    let controller = Controller::new(config, Supervisor::new(limits).unwrap())
-        .unwrap()
-        .with_coupling(CouplingParams::default());
+    let controller = common::controller(0.08).with_coupling(CouplingParams::default());
     (controller, device)
 }
 
