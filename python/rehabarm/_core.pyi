@@ -77,6 +77,7 @@ def simulate(
     gain_nm: float = 1.0,
     ramp_s: float = 0.1,
     limits: list[float] | None = None,
+    effort_n: float | None = None,
 ) -> dict[str, Any]: ...
 def write_samples_csv(
     path: str,
@@ -132,6 +133,7 @@ class ControlLoop:
         realtime_priority: bool = True,
         lock_memory: bool = False,
         telemetry_capacity: int = 65536,
+        effort_n: float | None = None,
     ) -> ControlLoop: ...
     def command(self, name: str) -> str: ...
     def set_levels(self, handle: int, k: float, eta: float) -> str: ...

@@ -151,6 +151,9 @@ class ControlLoop:
         Supervisor limits by the names of :data:`LIMIT_KEYS` (SI units).
     coupling : (stiffness N/m, damping N s/m, max force N)
         The mirror coupling's spring-damper.
+    effort_n : float, optional
+        The simulated subject's comfortable effort F_c [N], healthy (its Fugl-Meyer score
+        scales it); default the calibrated one (docs/guide/simulation.md).
     """
 
     def __init__(
@@ -177,6 +180,7 @@ class ControlLoop:
         udp_local: str = "127.0.0.1:0",
         realtime_priority: bool = True,
         lock_memory: bool = False,
+        effort_n: float | None = None,
     ) -> None:
         kind, peer = parse_device(device)
         unknown = set(limits or {}) - set(LIMIT_KEYS)
@@ -215,6 +219,7 @@ class ControlLoop:
             coupling=[float(c) for c in coupling],
             realtime_priority=realtime_priority,
             lock_memory=lock_memory,
+            effort_n=None if effort_n is None else float(effort_n),
         )
         self.report_: LoopReport | None = None
 

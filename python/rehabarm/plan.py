@@ -8,14 +8,15 @@ the simulated subject takes their tasks (:meth:`rehabarm.control.ControlLoop.beg
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from rehabarm.desired import DesiredIndicators
-from rehabarm.indicators import Indicators
+from rehabarm.desired import DesiredIndicators, minimum_jerk
+from rehabarm.indicators import Indicators, IndicatorSettings, measure
 from rehabarm.protocol import Phase, Protocol
 from rehabarm.records import INDICATOR_KEYS
 from rehabarm.sim import task_tuple, trace_path
@@ -62,23 +63,54 @@ def plan_rounds(
                     frm, to = (a, b) if r % 2 == 0 else (b, a)
                     tasks.append(task_tuple("reach", [frm, to], desired.duration_s, 0.0))
                 movement = (0.0, desired.duration_s)
+                assert phase.time_allowed is not None  # filled in for reaches
+                allowed = phase.time_allowed * desired.duration_s
             else:
                 speed = (phase.trace_speed_mm_s or 100.0) * 1e-3
                 for side in SIDES:
                     tasks.append(task_tuple("trace", paths[side], speed, TRACE_START_S))
                 length = max(_closed_length(paths[s]) for s in SIDES)
                 movement = (TRACE_START_S, TRACE_START_S + length / speed)
+                allowed = movement[1]
             out.append(
                 PlannedRound(
                     index=first_index + len(out),
                     phase=phase,
                     level=levels.get(phase.name),
                     tasks=(tasks[0], tasks[1]),
-                    duration_s=movement[1] + phase.rest_s,
+                    duration_s=allowed + phase.rest_s,
                     movement_s=movement,
                 )
             )
     return out
+
+
+@functools.lru_cache(maxsize=256)
+def _reference(
+    distance_m: float, duration_s: float, settings_json: str, rate_hz: float
+) -> DesiredIndicators:
+    settings = IndicatorSettings.model_validate_json(settings_json)
+    rest = 0.5 if settings.segmentation != "window" else 0.0
+    t = np.arange(round((duration_s + 2 * rest) * rate_hz) + 1) / rate_hz
+    s, _ = minimum_jerk(t - rest, distance_m, duration_s)
+    m = measure(t, np.column_stack([s, np.zeros_like(s)]), settings)
+    return DesiredIndicators(m.peak_speed_m_s, m.smoothness, m.duration_s)
+
+
+def reference(
+    desired: DesiredIndicators, distance_m: float, settings: IndicatorSettings, rate_hz: float
+) -> DesiredIndicators:
+    """The desired indicators (Eq 15-19) as a round is measured: the ideal minimum-jerk reach
+    of `desired`, sampled at `rate_hz` (at rest half a second before and after, unless the
+    whole window is the movement) and measured with `settings`.
+
+    The errors of Eq 20 compare like with like: a reach measured from onset to offset at 5 %
+    of its peak speed spans 0.881 of a minimum-jerk reach's duration (its smoothness 0.603,
+    not 8/15), and the filter rounds its peak; a perfect reach has errors of zero.
+    """
+    return _reference(
+        float(distance_m), float(desired.duration_s), settings.model_dump_json(), float(rate_hz)
+    )
 
 
 def reach_errors(desired: DesiredIndicators, measured: Indicators) -> list[float]:

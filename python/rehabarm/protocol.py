@@ -277,6 +277,11 @@ class Phase(ConfigModel):
     rest_s: Annotated[float, within(0.0, 60.0, "s")] = Field(
         0.5, description="rest after each movement"
     )
+    time_allowed: Annotated[float | None, within(1.0, 10.0, "x the desired duration")] = Field(
+        None,
+        description="reach: the movement's share of the round, in desired durations (default "
+        "1.5: a subject slower than desired still arrives before the rest)",
+    )
     targets_mm: _Targets | None = Field(
         None,
         description="reach: the left handle's from and to (device frame; right mirrored); "
@@ -301,7 +306,7 @@ class Phase(ConfigModel):
             return data
         task = data.get("task")
         if task in REACH_TASKS:
-            return {"targets_mm": PAPER_TARGETS_LEFT_MM, **data}
+            return {"targets_mm": PAPER_TARGETS_LEFT_MM, "time_allowed": 1.5, **data}
         if task in TRACE_TASKS:
             defaults = {"direction": "anticlockwise", "trace_speed_mm_s": 100.0}
             return {**defaults, "trace_inset_mm": 20.0, **data}
@@ -340,7 +345,9 @@ class Phase(ConfigModel):
                     "radius fitts_radius_mm (Eq 15)",
                 )
             self._check_targets()
-        for name in ("duration_s", "fitts_radius_mm", "targets_mm") if not reach else ():
+        for name in (
+            ("duration_s", "fitts_radius_mm", "targets_mm", "time_allowed") if not reach else ()
+        ):
             if getattr(self, name) is not None:
                 raise FieldCheckError(
                     name, f"for reach tasks only, not {self.task!r}", getattr(self, name)

@@ -34,11 +34,12 @@ from numpy.typing import NDArray
 from rehabarm import __version__
 from rehabarm.constraint import EtaLearner, RepulsiveField
 from rehabarm.control import LIMIT_KEYS, ControlLoop
+from rehabarm.desired import DesiredIndicators
 from rehabarm.difficulty import DifficultyController
 from rehabarm.errors import CommandRefusedError, InputError, SessionError
 from rehabarm.indicators import measure
-from rehabarm.plan import PlannedRound, plan_rounds, reach_errors, start_point
-from rehabarm.protocol import Protocol
+from rehabarm.plan import PlannedRound, plan_rounds, reach_errors, reference, start_point
+from rehabarm.protocol import Phase, Protocol
 from rehabarm.records import INDICATOR_KEYS, SAMPLE_SCHEMA, EventRecord, RoundRecord, SideRound
 from rehabarm.setup import Setup
 from rehabarm.sim import REST
@@ -48,6 +49,7 @@ from rehabarm.workspace import Workspace, build_workspaces
 __all__ = ["SessionResult", "SessionRunner"]
 
 LET_GO_ROUND = 2**32 - 1  #: a round past any schedule: the simulated subject rests
+RATE_HZ = 1000.0  #: the control loop's rate (ControlLoop's default), at which rounds are sampled
 Columns = dict[str, NDArray[Any]]
 
 
@@ -81,6 +83,9 @@ class SessionRunner:
     fm_ue : float or per side
         Fugl-Meyer score of the virtual subject (66: healthy); the side with the lower score is
         the affected one (it follows in mirror tasks).
+    effort_n : float, optional
+        The virtual subject's comfortable effort F_c [N] before impairment (default: the one
+        calibrated to the paper's subjects, docs/guide/simulation.md); also in pre-training.
     eta0 : per side, optional
         Start eta (e.g. carried over from an earlier session's eta learning).
     pretrain : bool
@@ -106,6 +111,7 @@ class SessionRunner:
         protocol_text: str = "",
         subject_name: str = "",
         fm_ue: float | Mapping[str, float] = 66.0,
+        effort_n: float | None = None,
         eta0: Mapping[str, float] | None = None,
         seed: int = 0,
         workspaces: Mapping[str, Workspace] | None = None,
@@ -126,6 +132,7 @@ class SessionRunner:
         self.subject_name = subject_name or f"subject-{subject.height_mm:.0f}mm"
         scores = fm_ue if isinstance(fm_ue, Mapping) else {s: float(fm_ue) for s in SIDES}
         self.fm_ue = {s: float(scores[s]) for s in SIDES}
+        self.effort_n = effort_n
         self.eta0 = dict(eta0 or {s: protocol.field.eta0_per_m2 for s in SIDES})
         self.seed = int(seed)
         self.workspaces = dict(
@@ -169,10 +176,12 @@ class SessionRunner:
             eta=[self.eta0[s] for s in SIDES],
             device=device,
             mode="realtime" if self.realtime and not in_silico else "stepped",
+            rate_hz=RATE_HZ,
             schedule=[r.tasks for r in rounds] if simulated else (),
             start_m=np.asarray(start) if simulated else None,
             realtime_priority=not simulated,
             fm_ue=[self.fm_ue[s] for s in SIDES],
+            effort_n=self.effort_n,
             seed=seed,
             d0_m=p.field.d0_m,
             gain_nm=p.field.gain_nm,
@@ -319,6 +328,7 @@ class SessionRunner:
             "setup": self.setup.model_dump(mode="json"),
             "device": self.device,
             "fm_ue": self.fm_ue,
+            "effort_n": self.effort_n,
             "eta0": self.eta0,
             "pretrain": self.pretrain,
         }
@@ -338,11 +348,18 @@ class SessionRunner:
         if self.store is not None and result.session_id is not None:
             self.store.add_event(result.session_id, event)
 
+    def _want(self, phase: Phase) -> DesiredIndicators:
+        """A reach phase's desired indicators (Eq 15-19) as its rounds are measured
+        (:func:`rehabarm.plan.reference`)."""
+        desired = self.protocol.desired(phase)
+        assert desired is not None
+        assert phase.distance_m is not None
+        return reference(desired, phase.distance_m, self.protocol.indicators, RATE_HZ)
+
     def _controllers(self) -> dict[tuple[int, str], DifficultyController]:
         out = {}
         for level, phase in enumerate(self.protocol.difficulty_levels()):
-            desired = self.protocol.desired(phase)
-            assert desired is not None
+            desired = self._want(phase)
             for side in SIDES:
                 out[level, side] = DifficultyController(
                     desired.peak_speed_m_s, self.protocol.difficulty.controller
@@ -503,8 +520,7 @@ class SessionRunner:
         deviation = None
         lo, hi = planned.movement_s
         if phase.is_reach:
-            want = self.protocol.desired(phase)
-            assert want is not None
+            want = self._want(phase)
             try:
                 m = measure(t, p, self.protocol.indicators)
             except InputError as exc:  # the hand did not move: nothing to learn from
@@ -607,6 +623,7 @@ class SessionRunner:
         first_k = {s: float(ks[0, j]) for j, s in enumerate(SIDES)}
         loop = self._loop(sweep, first_k, self.seed + 1, in_silico=True)
         data: dict[tuple[int, str], list[tuple[float, list[float]]]] = {}
+        still = 0
         try:
             self._start(loop)
             for planned, kk in zip(sweep, ks, strict=True):
@@ -617,12 +634,15 @@ class SessionRunner:
                 if loop.faults():
                     self._recover(loop, planned, "pre-training")
                     continue
-                want = self.protocol.desired(planned.phase)
-                assert want is not None
+                want = self._want(planned.phase)
                 t = rows["t_s"] - rows["t_s"][0]
                 for j, side in enumerate(SIDES):
                     p = np.column_stack([rows[f"{side}_x_m"], rows[f"{side}_y_m"]])
-                    m = measure(t, p, self.protocol.indicators)
+                    try:
+                        m = measure(t, p, self.protocol.indicators)
+                    except InputError:  # the hand did not move (a handle far too stiff)
+                        still += 1
+                        continue
                     errors = reach_errors(want, m)
                     data.setdefault((planned.level or 0, side), []).append((float(kk[j]), errors))
         finally:
@@ -631,7 +651,13 @@ class SessionRunner:
             controllers[key].pretrain([r[0] for r in rounds], [r[1] for r in rounds])
         self._event(
             result,
-            EventRecord(0.0, None, "session", "Pretrained", {"rounds": n, "source": "in silico"}),
+            EventRecord(
+                0.0,
+                None,
+                "session",
+                "Pretrained",
+                {"rounds": n, "source": "in silico", "sides_without_movement": still},
+            ),
         )
 
 

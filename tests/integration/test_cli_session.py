@@ -137,18 +137,18 @@ def test_sigkill_leaves_every_stored_round_whole(tmp_path: Path) -> None:
         assert len(stored) < 400  # killed in the middle
         assert [r.index for r in stored] == list(range(len(stored)))
         for r in stored:
-            assert (r.phase, r.status, r.duration_s) == ("reach", "done", pytest.approx(1.2))
+            assert (r.phase, r.status, r.duration_s) == ("reach", "done", pytest.approx(1.7))
             for side in ("left", "right"):
                 assert r.sides[side].measured is not None
             samples = store.samples(info.id, round=r.index)
-            assert abs(samples.num_rows - 1200) <= 1, (r.index, samples.num_rows)
+            assert abs(samples.num_rows - 1700) <= 1, (r.index, samples.num_rows)
             t = samples["t_s"].to_numpy()
             assert t[0] == 0.0
             assert np.allclose(np.diff(t), 1e-3, atol=1e-9)
         rows = store.samples(info.id)
         rounds = set(rows["round"].to_pylist())
         assert rounds - set(range(len(stored))) <= {len(stored)}  # at most one unfinished
-        assert rows.num_rows <= 1200 * (len(stored) + 1)
+        assert rows.num_rows <= 1700 * (len(stored) + 1)
 
 
 @pytest.mark.slow
@@ -162,7 +162,7 @@ def test_run_list_report_export(tmp_path: Path) -> None:
     assert done.returncode == 0, done.stderr
     doc = json.loads(done.stdout)
     assert set(doc) == {"session", "status", "rounds", "eta_final", "simulated_s", "wall_s"}
-    assert (doc["status"], doc["rounds"], doc["simulated_s"]) == ("finished", 2, 2.6)
+    assert (doc["status"], doc["rounds"], doc["simulated_s"]) == ("finished", 2, 3.6)
     assert doc["eta_final"] == {"left": 400.0, "right": 400.0}  # no eta learning here
     session = doc["session"]
     listed = run("session", "list", "--db", url, "--json", cwd=tmp_path)
@@ -185,7 +185,7 @@ def test_run_list_report_export(tmp_path: Path) -> None:
     with open_store(url) as store:
         truth = store.samples(session)
     samples = pq.read_table(files["samples.parquet"])
-    assert samples.num_rows == truth.num_rows == 2 * 1300
+    assert samples.num_rows == truth.num_rows == 2 * 1800
     assert samples.select(truth.column_names).equals(truth)
     assert pq.read_table(files["rounds.parquet"]).num_rows == 4  # 2 rounds x 2 sides
     assert json.loads(files["session.json"].read_text())["status"] == "finished"

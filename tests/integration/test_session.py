@@ -107,7 +107,8 @@ def test_stored_round_trip(store_url: str, tmp_path: Path, subject: Subject, spa
         stored = store.rounds(session)
         assert as_json(stored) == as_json(result.rounds)
         assert [e.cause for e in store.events(session)] == ["Pretrained"]
-        assert store.events(session)[0].values == {"rounds": 40, "source": "in silico"}
+        assert store.events(session)[0].values == {
+                "rounds": 40, "source": "in silico", "sides_without_movement": 0}  # fmt: skip
         for r in stored:
             samples = store.samples(session, round=r.index)
             assert abs(samples.num_rows - r.duration_s * 1000) <= 1, (r.index, samples.num_rows)
@@ -294,7 +295,7 @@ def test_mirror_coupling_pulls_only_the_follower(
         ).run()  # fmt: skip
         samples = store.samples(result.session_id)
     assert result.status == "finished"
-    assert samples.num_rows == 2 * 1300
+    assert samples.num_rows == 2 * 1800  # 1.5 desired durations and the rest, twice
     c = {name: samples[name].to_numpy() for name in samples.column_names}
     lead_force = np.hypot(c[f"{lead}_fx_coupling_n"], c[f"{lead}_fy_coupling_n"])
     follow_force = np.hypot(c[f"{follow}_fx_coupling_n"], c[f"{follow}_fy_coupling_n"])
@@ -333,6 +334,7 @@ task = "reach"
 k = 0.08
 duration_s = 0.5
 rest_s = 0.2
+time_allowed = 1.0
 """
 NO_PRIORITY = "ignore:the loop ran without real-time priority:RuntimeWarning"
 

@@ -64,7 +64,7 @@ impl ControlLoop {
                         schedule=Vec::new(), fm_ue=[66.0, 66.0], seed=0, mode="realtime",
                         rate_hz=1000.0, mass_kg=0.5, d0_m=0.1, gain_nm=1.0, ramp_s=0.1,
                         limits=None, coupling=[200.0, 20.0, 15.0], realtime_priority=true,
-                        lock_memory=false, telemetry_capacity=65536))]
+                        lock_memory=false, telemetry_capacity=65536, effort_n=None))]
     fn new(
         py: Python<'_>,
         boundaries: (PyReadonlyArray2<'_, f64>, PyReadonlyArray2<'_, f64>),
@@ -91,6 +91,7 @@ impl ControlLoop {
         realtime_priority: bool,
         lock_memory: bool,
         telemetry_capacity: usize,
+        effort_n: Option<f64>,
     ) -> PyResult<Self> {
         let (as_fast_as_possible, stepped) = match mode {
             "realtime" => (false, false),
@@ -132,9 +133,14 @@ impl ControlLoop {
                     .iter()
                     .map(|(l, r)| Ok([task(py, l)?, task(py, r)?]))
                     .collect::<PyResult<Vec<[Task; 2]>>>()?;
-                let sim = SimDevice::new(subjects(fm_ue, seed), start_m, travel_m, 0.002)
-                    .map_err(|e| core_error(py, e, ""))?
-                    .with_schedule(rounds);
+                let sim = SimDevice::new(
+                    subjects(py, fm_ue, seed, effort_n)?,
+                    start_m,
+                    travel_m,
+                    0.002,
+                )
+                .map_err(|e| core_error(py, e, ""))?
+                .with_schedule(rounds);
                 spawn(controller, sim, config)
             }
             "udp" => {

@@ -122,12 +122,27 @@ impl Bench {
     }
 }
 
-/// The two sides of a virtual subject with Fugl-Meyer scores `fm_ue`, seeded.
-pub(crate) fn subjects(fm_ue: [f64; 2], seed: u64) -> [VirtualSubject; 2] {
-    [
-        VirtualSubject::new(SubjectParams::impaired(fm_ue[0]), seed.wrapping_mul(2)),
-        VirtualSubject::new(SubjectParams::impaired(fm_ue[1]), seed.wrapping_mul(2) + 1),
-    ]
+/// The two sides of a virtual subject with Fugl-Meyer scores `fm_ue`, seeded; `effort_n`
+/// replaces the healthy comfortable effort (before the impairment scales it).
+pub(crate) fn subjects(
+    py: Python<'_>,
+    fm_ue: [f64; 2],
+    seed: u64,
+    effort_n: Option<f64>,
+) -> PyResult<[VirtualSubject; 2]> {
+    let mut base = SubjectParams::healthy();
+    if let Some(effort) = effort_n {
+        if !(effort.is_finite() && effort > 0.0) {
+            let why = format!("effort_n = {effort}: expected a finite force > 0 [N]");
+            return Err(raise(py, "InputError", why, "", &[]));
+        }
+        base.effort_n = effort;
+    }
+    let side = |i: usize| base.with_impairment(fm_ue[i]);
+    Ok([
+        VirtualSubject::new(side(0), seed.wrapping_mul(2)),
+        VirtualSubject::new(side(1), seed.wrapping_mul(2) + 1),
+    ])
 }
 
 /// Run rounds of the virtual subject on the simulated robot under the controller.
@@ -135,7 +150,7 @@ pub(crate) fn subjects(fm_ue: [f64; 2], seed: u64) -> [VirtualSubject; 2] {
 #[allow(clippy::too_many_arguments)]
 #[pyo3(signature = (boundaries, references, walls, travel_m, start_m, left, right, durations_s,
                     k, eta, fm_ue, seed, dt_s=0.001, mass_kg=0.5, d0_m=0.1, gain_nm=1.0,
-                    ramp_s=0.1, limits=None))]
+                    ramp_s=0.1, limits=None, effort_n=None))]
 pub fn simulate<'py>(
     py: Python<'py>,
     boundaries: (PyReadonlyArray2<'py, f64>, PyReadonlyArray2<'py, f64>),
@@ -156,6 +171,7 @@ pub fn simulate<'py>(
     gain_nm: f64,
     ramp_s: f64,
     limits: Option<[f64; 7]>,
+    effort_n: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
     if left.len() != durations_s.len() || right.len() != durations_s.len() {
         return Err(raise(
@@ -167,6 +183,7 @@ pub fn simulate<'py>(
         ));
     }
     let bench = Bench::new(py, boundaries, references, walls, travel_m)?;
+    let sides = subjects(py, fm_ue, seed, effort_n)?;
     let rounds = durations_s
         .iter()
         .zip(left.iter().zip(&right))
@@ -187,7 +204,7 @@ pub fn simulate<'py>(
             limits,
         };
         let controller = bench.controller(&settings, k, eta)?;
-        let device = SimDevice::new(subjects(fm_ue, seed), start_m, travel_m, 0.002)?;
+        let device = SimDevice::new(sides, start_m, travel_m, 0.002)?;
         Ok((controller, device))
     };
     let (mut controller, mut device) = setup().map_err(|e| core_error(py, e, ""))?;

@@ -2,8 +2,15 @@
 //!
 //! Per side, in the plane of the task:
 //!
-//! * **Intent.** A minimum-jerk movement to the target in the task's desired duration (Flash &
-//!   Hogan 1985), or a tour of a closed path (the workspace boundary) at a steady speed.
+//! * **Intent.** A minimum-jerk movement to the target (Flash & Hogan 1985), or a tour of a
+//!   closed path (the workspace boundary) at a steady speed. A reach takes the task's desired
+//!   duration unless that would need more than a comfortable effort: the subject then plans a
+//!   slower reach, of the duration whose peak force (`1.875 L / (D k_plan)`) is its comfortable
+//!   effort, `D = max(D_d, 1.875 L / (k_plan F_c))`; `k_plan` is the speed per newton the last
+//!   movement gave (its speed over its force while pushing along it). People moving a
+//!   load choose their movement time by the effort it costs and keep the speed profile smooth
+//!   rather than saturating (Shadmehr et al. 2010; Berret & Jean 2016), so the force a subject
+//!   puts into a reach depends on the robot's admittance, not on the task's speed.
 //! * **Force.** Feedforward from an internal model of the robot (Shadmehr & Mussa-Ivaldi
 //!   1994): the hand pushes with `v_d / k_hat`, where `k_hat` is the subject's running estimate
 //!   of the handle's admittance (speed per newton, learnt from what it perceives, time constant
@@ -13,10 +20,12 @@
 //!   al. 2001).
 //!   Without a movement to make (at rest, before a task starts), the hand holds where it is
 //!   with the same feedback. The arm's passive damping, about 10 N s/m at the hand (Perreault
-//!   et al. 2004), resists motion at once, without delay.
+//!   et al. 2004), resists a deviation from the planned velocity at once, without delay: the
+//!   motor command carries the limb's own dynamics along the plan, and the limb's impedance
+//!   acts around it (Burdet et al. 2001; Franklin et al. 2008).
 //! * **Limits.** Hill's force-velocity relation (Hill 1938) caps the force the hand exerts at
-//!   its speed: `F_max(v) = F0 (1 - v / v_max) / (1 + v / (a v_max))`, F0 the force the
-//!   subject is willing to exert (a comfortable effort, not the isometric maximum).
+//!   its speed: `F_max(v) = F0 (1 - v / v_max) / (1 + v / (a v_max))`, F0 the most the
+//!   subject exerts (to hold against a push, say), above the comfortable effort of a reach.
 //! * **Noise.** Signal-dependent noise, proportional to the force (Harris & Wolpert 1998),
 //!   band-limited (an Ornstein-Uhlenbeck process of 50 ms), and physiological tremor
 //!   (8-12 Hz, Elble 1986).
@@ -41,6 +50,8 @@ pub struct SubjectParams {
     pub passive_damping_ns_m: f64,
     /// Feedback delay [s].
     pub delay_s: f64,
+    /// The comfortable effort: the largest peak force a reach is planned with, F_c [N].
+    pub effort_n: f64,
     /// Largest force the hand exerts at rest, F0 of Hill's relation [N].
     pub max_force_n: f64,
     /// Hand speed at which the force vanishes, v_max [m/s].
@@ -56,18 +67,20 @@ pub struct SubjectParams {
 }
 
 impl SubjectParams {
-    /// A healthy adult (the paper's subjects). F0 = 8 N, v_max = 1.5 m/s and a = 0.25 put
-    /// the smallest level at which the subject reaches each of the paper's four task speeds
-    /// near its Table 1: in closed loop about 0.016, 0.02, 0.03 and 0.065 (m/s)/N for 94, 121,
-    /// 170 and 283 mm/s, against the paper's 0.016, 0.023, 0.049 and 0.076 (subject 1).
+    /// A healthy adult (the paper's subjects). The comfortable effort F_c = 4 N is fitted to
+    /// the paper's learned k (Tables 1-2, `tools/calibrate_effort.py`): experiment 2 in silico
+    /// then learns about 0.024, 0.030, 0.038 and 0.066 (m/s)/N for 94, 121, 170 and 283 mm/s,
+    /// against the paper's 0.016-0.025, 0.023-0.034, 0.049-0.061 and 0.076-0.081. Hill's
+    /// F0 = 8 N, v_max = 3 m/s and a = 0.25 leave F_c within reach at every task speed.
     pub fn healthy() -> Self {
         SubjectParams {
             stiffness_n_m: 300.0,
             admittance_prior: 0.05,
             passive_damping_ns_m: 10.0,
             delay_s: 0.1,
+            effort_n: 4.0,
             max_force_n: 8.0,
-            max_speed_m_s: 1.5,
+            max_speed_m_s: 3.0,
             hill_a: 0.25,
             noise_ratio: 0.1,
             tremor_n: 0.1,
@@ -75,21 +88,28 @@ impl SubjectParams {
         }
     }
 
-    /// A subject with a Fugl-Meyer upper-extremity score `fm_ue` (0-66; 66 healthy): force,
-    /// speed and the largest stiffness scale by `0.3 + 0.7 s`, the delay by `1 + (1 - s)` and the noise by
-    /// `1 + 2 (1 - s)`, with `s = fm_ue / 66` (a modelling assumption, see the guide).
+    /// A subject with a Fugl-Meyer upper-extremity score `fm_ue` (0-66; 66 healthy):
+    /// [`SubjectParams::healthy`] with [`SubjectParams::with_impairment`].
     pub fn impaired(fm_ue: f64) -> Self {
+        SubjectParams::healthy().with_impairment(fm_ue)
+    }
+
+    /// These parameters scaled to a Fugl-Meyer upper-extremity score `fm_ue` (0-66; 66 leaves
+    /// them as they are): effort, force, speed and the largest stiffness by `0.3 + 0.7 s`, the
+    /// delay by `1 + (1 - s)`, the noise by `1 + 2 (1 - s)`, with
+    /// `s = fm_ue / 66` (a modelling assumption, see the guide).
+    pub fn with_impairment(self, fm_ue: f64) -> Self {
         let s = (fm_ue / 66.0).clamp(0.0, 1.0);
-        let h = SubjectParams::healthy();
         let strength = 0.3 + 0.7 * s;
         SubjectParams {
-            stiffness_n_m: h.stiffness_n_m * strength,
-            delay_s: h.delay_s * (2.0 - s),
-            max_force_n: h.max_force_n * strength,
-            max_speed_m_s: h.max_speed_m_s * strength,
-            noise_ratio: h.noise_ratio * (3.0 - 2.0 * s),
-            tremor_n: h.tremor_n * (3.0 - 2.0 * s),
-            ..h
+            stiffness_n_m: self.stiffness_n_m * strength,
+            effort_n: self.effort_n * strength,
+            delay_s: self.delay_s * (2.0 - s),
+            max_force_n: self.max_force_n * strength,
+            max_speed_m_s: self.max_speed_m_s * strength,
+            noise_ratio: self.noise_ratio * (3.0 - 2.0 * s),
+            tremor_n: self.tremor_n * (3.0 - 2.0 * s),
+            ..self
         }
     }
 
@@ -189,6 +209,10 @@ pub struct VirtualSubject {
     k_hat: f64,
     applied: [f64; 2],
     hold: Option<[f64; 2]>,
+    reach_duration_s: f64,
+    // what the last movement taught for planning: sums of speed and force while pushing along it
+    felt: [f64; 2],
+    k_plan: f64,
     // the noise's decay and gain and the tremor's rotation, per time step
     step_cache: Box<StepMemo<(f64, f64, [f64; 2])>>,
     tremor: [[f64; 2]; 2],
@@ -220,6 +244,9 @@ impl VirtualSubject {
             k_hat: params.admittance_prior,
             applied: [0.0; 2],
             hold: None,
+            reach_duration_s: f64::NAN,
+            felt: [0.0; 2],
+            k_plan: params.admittance_prior,
             step_cache: Box::new(StepMemo::new((0.0, 0.0, [1.0, 0.0]))),
             tremor: [
                 [tremor_phase[0].cos(), tremor_phase[0].sin()],
@@ -239,6 +266,21 @@ impl VirtualSubject {
     /// Give the subject a new task (between rounds: a trace path is copied here, not in a tick).
     pub fn set_task(&mut self, task: Task) {
         self.cumulative.clear();
+        if self.felt[1] > 0.0 {
+            self.k_plan = (self.felt[0] / self.felt[1]).clamp(1e-3, 1.0);
+            self.felt = [0.0; 2];
+        }
+        if let Task::Reach {
+            from,
+            to,
+            duration_s,
+            ..
+        } = &task
+        {
+            let length = ((to[0] - from[0]).powi(2) + (to[1] - from[1]).powi(2)).sqrt();
+            let effortful = 1.875 * length / (self.k_plan * self.params.effort_n);
+            self.reach_duration_s = duration_s.max(effortful);
+        }
         if let Task::Trace { path, .. } = &task {
             let mut total = 0.0;
             self.cumulative.push(0.0);
@@ -264,6 +306,12 @@ impl VirtualSubject {
         old
     }
 
+    /// The duration the subject planned its reach with [s]: the task's, or longer when that
+    /// would take more than its comfortable effort (NaN before any reach).
+    pub fn planned_duration_s(&self) -> f64 {
+        self.reach_duration_s
+    }
+
     /// The task.
     pub fn task(&self) -> &Task {
         &self.task
@@ -276,11 +324,9 @@ impl VirtualSubject {
         match &self.task {
             Task::Rest => None,
             Task::Reach {
-                from,
-                to,
-                duration_s,
-                start_s,
+                from, to, start_s, ..
             } => {
+                let duration_s = self.reach_duration_s;
                 let (s, ds) = mj((t - start_s) / duration_s);
                 let d = [to[0] - from[0], to[1] - from[1]];
                 Some((
@@ -386,6 +432,10 @@ impl VirtualSubject {
                 let rate = (dt / 0.5).min(1.0);
                 self.k_hat += rate * (speed / push - self.k_hat);
                 self.k_hat = self.k_hat.clamp(1e-3, 1.0);
+                if vp[0] * fp[0] + vp[1] * fp[1] > 0.0 {
+                    self.felt[0] += speed * dt;
+                    self.felt[1] += push * dt;
+                }
             }
         }
         let intent = match self.intent(t) {
@@ -400,7 +450,7 @@ impl VirtualSubject {
             let stiffness = p.stiffness_n_m.min(0.3 / (self.k_hat * p.delay_s));
             for k in 0..2 {
                 f[k] = vd[k] / self.k_hat + stiffness * (xd[k] - xp[k])
-                    - p.passive_damping_ns_m * v[k];
+                    - p.passive_damping_ns_m * (v[k] - vd[k]);
             }
         }
         let magnitude = (f[0] * f[0] + f[1] * f[1]).sqrt();

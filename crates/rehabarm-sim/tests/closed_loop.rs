@@ -127,6 +127,97 @@ fn an_impaired_subject_is_weaker_and_slower() {
     assert!(i < h);
 }
 
+/// `n` reaches back and forth of `duration` at level k (the left handle's task; the right
+/// rests): per reach, the duration the subject planned and the left handle's samples.
+fn reaches(k: f64, duration: f64, n: usize, params: SubjectParams) -> Vec<(f64, Vec<TickSample>)> {
+    let (mut c, mut dev) = setup(k, 11, params);
+    c.tick(&mut dev, 0.0);
+    c.supervisor().arm().unwrap();
+    c.supervisor().start().unwrap();
+    let (mut t, mut out) = (0.0, Vec::new());
+    for r in 0..n {
+        let (from, to) = if r % 2 == 0 {
+            (LEFT_START, LEFT_END)
+        } else {
+            (LEFT_END, LEFT_START)
+        };
+        let start_s = t + 0.1;
+        dev.subject(0).set_task(Task::Reach {
+            from,
+            to,
+            duration_s: duration,
+            start_s,
+        });
+        let planned = dev.subject(0).planned_duration_s();
+        let mut samples = Vec::new();
+        while t < start_s + 2.0 * planned.max(duration) + 0.5 {
+            t += 0.001;
+            c.supervisor().heartbeat(t);
+            let (s, fault) = c.tick(&mut dev, t);
+            assert!(fault.is_none(), "fault at {t}: {fault:?}");
+            samples.push(s);
+        }
+        out.push((planned, samples));
+    }
+    out
+}
+
+fn peak_force(samples: &[TickSample]) -> f64 {
+    samples
+        .iter()
+        .map(|s| {
+            let f = s.sample.handles[0].force_n;
+            (f[0] * f[0] + f[1] * f[1]).sqrt()
+        })
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn a_stiff_handle_slows_the_reach_to_a_comfortable_effort() {
+    let p = SubjectParams::healthy();
+    let length =
+        ((LEFT_END[0] - LEFT_START[0]).powi(2) + (LEFT_END[1] - LEFT_START[1]).powi(2)).sqrt();
+    // k = 0.01: the task's 2 s would take a peak force of 1.875 L / (D k) = 21 N
+    let stiff = reaches(0.01, 2.0, 3, p);
+    for (planned, samples) in &stiff[1..] {
+        // planned from what the last reach gave: about k per newton, so D = 1.875 L / (k F_c)
+        let expected = 1.875 * length / (0.01 * p.effort_n);
+        assert!(
+            (planned / expected - 1.0).abs() < 0.2,
+            "planned {planned} s, expected about {expected} s"
+        );
+        let peak = peak_force(samples);
+        assert!(
+            (peak / p.effort_n - 1.0).abs() < 0.3,
+            "peak force {peak} N, comfortable effort {} N",
+            p.effort_n
+        );
+    }
+    // k = 0.08: the task's 2 s take 2.7 N, within the effort; the subject keeps the task's pace
+    let free = reaches(0.08, 2.0, 3, p);
+    for (planned, _) in &free[1..] {
+        assert_eq!(*planned, 2.0);
+    }
+}
+
+#[test]
+fn the_arms_damping_does_not_brake_the_planned_movement() {
+    // a fast reach on a compliant handle reaches the planned peak speed (1.875 L / D), which
+    // a passive damping acting on the whole velocity (10 N s/m, 2.8 N at 0.28 m/s) would not
+    let length =
+        ((LEFT_END[0] - LEFT_START[0]).powi(2) + (LEFT_END[1] - LEFT_START[1]).powi(2)).sqrt();
+    let runs = reaches(0.1, 1.5, 3, SubjectParams::healthy());
+    let (planned, samples) = &runs[2];
+    let peak = peak_speed(samples, 0);
+    let expected = 1.875 * length / planned;
+    // measured 1.15 of the plan (a little overshoot at this admittance); 0.86 with the
+    // damping on the whole velocity
+    assert!(
+        (0.95..1.3).contains(&(peak / expected)),
+        "peak speed {peak} m/s, planned {expected} m/s"
+    );
+}
+
 #[test]
 fn hill_force_velocity() {
     let p = SubjectParams::healthy();
