@@ -16,7 +16,7 @@ SOURCES := $(shell find python crates -type f -not -path '*/__pycache__/*' -not 
 
 .PHONY: help demo test bench lint install dev clean
 help:
-	@echo "make demo   - run the demo (workspaces of the paper's two subjects) into out/demo"
+	@echo "make demo   - the paper's two experiments for two virtual subjects, stored and reported"
 	@echo "make test   - lints, cargo tests, the Python test suite"
 	@echo "make bench  - benchmarks beside their peers (figures in docs/performance.md)"
 

@@ -98,9 +98,8 @@ def test_rmse_of_duration_within_twice_the_papers(sessions):
 @pytest.mark.xfail(
     strict=True,
     reason="issue 7, not met: 12-13 of 18 paired t-tests give p < 0.05; the hand force of the "
-    "first rounds of a level grows with its speed and converges about 10 % higher at the "
-    "fastest level, which 10 pairs with 5 % round-to-round variability resolve "
-    "(docs/guide/sessions.md)",
+    "first rounds of a level grows with its speed, and converged it is about 15 % higher at the "
+    "fastest level than at the slowest, which 10 pairs resolve (docs/guide/sessions.md)",
 )
 def test_paired_ttests_of_force_between_trials_give_p_above_005(sessions):
     _, _, _, second = sessions
