@@ -225,7 +225,7 @@ def test_the_impaired_side_gets_more_assistance_and_stays_in_its_workspace(
     larger k than the left.
 
     k is the velocity admittance (``LevelMapping::Compliance``, the core's default: handle
-    speed = k x hand force): a weaker arm (the virtual subject's force at fm_ue 30 is 0.62 of a
+    speed = k x hand force): a weaker arm (the virtual subject's effort at fm_ue 30 is 0.62 of a
     healthy one's) needs a larger k to reach the same speed. The issue says "lower k": that is
     the stiffness reading (``LevelMapping::Stiffness``, c = k), under which it would be the
     other way round.
