@@ -591,6 +591,20 @@ def session_run(
         typer.Option("--eta0", help="Start eta [1/m^2], e.g. learned in an earlier session."),
     ] = None,
     name: Annotated[str, typer.Option("--name", help="The subject's pseudonym.")] = "",
+    pretrain_from: Annotated[
+        list[int] | None,
+        typer.Option(
+            "--pretrain-from",
+            help="An earlier session in the database whose reach rounds pre-train the RBF "
+            "networks (repeatable).",
+        ),
+    ] = None,
+    sweep: Annotated[
+        bool,
+        typer.Option(
+            "--sweep/--no-sweep", help="Also pre-train on the protocol's in-silico sweep."
+        ),
+    ] = True,
     as_json: JsonOpt = False,
 ) -> None:
     """Run a protocol for a subject on a device; every round is stored as it finishes."""
@@ -604,6 +618,7 @@ def session_run(
     if not 0.0 <= fm_ue <= 66.0:
         raise InputError(f"--fm-ue {fm_ue:g}: expected a Fugl-Meyer UE score in [0, 66]")
     with open_store(database_url(db)) as store:  # before the robot moves
+        history = [r for i in pretrain_from or [] for r in store.rounds(store.session(i).id)]
         result = SessionRunner(
             source.protocol,
             subject,
@@ -615,6 +630,8 @@ def session_run(
             fm_ue=fm_ue,
             eta0=None if eta0 is None else {s: eta0 for s in SIDES},
             seed=seed,
+            pretrain=sweep,
+            history=history,
         ).run()
     out = {
         "session": result.session_id,

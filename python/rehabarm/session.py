@@ -14,8 +14,9 @@ a second fault, or a reset refused, aborts the session (:class:`~rehabarm.errors
 stored as aborted with its reason). Every finished round is stored at once (:mod:`rehabarm.store`).
 
 The RBF networks' pre-training data (the paper's 1,200 groups from earlier sessions) comes from
+earlier rounds given by the caller (``history``: the stored rounds of earlier sessions), from
 an in-silico sweep of the virtual subject over the allowed levels (``pretrain_rounds`` of the
-protocol; rounds marked ``pretrain``), or from earlier rounds given by the caller.
+protocol), or from both.
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ from rehabarm.difficulty import DifficultyController
 from rehabarm.errors import CommandRefusedError, InputError, SessionError
 from rehabarm.indicators import measure
 from rehabarm.plan import PlannedRound, plan_rounds, reach_errors, reference, start_point
+from rehabarm.pretrain import Groups, stored_groups, sweep_plan
 from rehabarm.protocol import Phase, Protocol
 from rehabarm.records import INDICATOR_KEYS, SAMPLE_SCHEMA, EventRecord, RoundRecord, SideRound
 from rehabarm.setup import Setup
@@ -90,6 +92,10 @@ class SessionRunner:
         Start eta (e.g. carried over from an earlier session's eta learning).
     pretrain : bool
         Run the protocol's in-silico pre-training sweep before difficulty phases.
+    history : sequence of RoundRecord
+        Earlier rounds (``store.rounds(id)`` of earlier sessions): every finished reach round
+        whose desired indicators are those of one of this protocol's difficulty levels gives
+        that level's controllers its k and errors (Eq 20), per side, before the first round.
     realtime : bool
         Run a simulated session in real time (to watch it live); a robot always runs so.
     live : callable(kind, data), optional
@@ -117,6 +123,7 @@ class SessionRunner:
         workspaces: Mapping[str, Workspace] | None = None,
         samples: int = 1_000_000,
         pretrain: bool = True,
+        history: Sequence[RoundRecord] = (),
         keep_samples: bool = False,
         progress: Callable[[int, int], None] | None = None,
         realtime: bool = False,
@@ -139,6 +146,7 @@ class SessionRunner:
             workspaces or build_workspaces(subject, self.setup, samples=samples, seed=seed)
         )
         self.pretrain = pretrain
+        self.history = list(history)
         self.keep_samples = keep_samples
         self.progress = progress
         self.realtime = realtime or device != "sim"
@@ -267,6 +275,8 @@ class SessionRunner:
         controllers = self._controllers()
         result = SessionResult(rounds=[], events=[], status="finished", session_id=session_id)
         self._timing = {}
+        if self.history and controllers:
+            self._pretrain_from_history(controllers, result)
         if self.pretrain and controllers and self.protocol.difficulty.pretrain_rounds:
             with self._timed("pretrain_s"):
                 self._pretrain(controllers, result)
@@ -331,6 +341,7 @@ class SessionRunner:
             "effort_n": self.effort_n,
             "eta0": self.eta0,
             "pretrain": self.pretrain,
+            "history_rounds": len(self.history),
         }
         return self.store.start_session(
             subject_id,
@@ -583,46 +594,41 @@ class SessionRunner:
             decision=decision,
         )
 
+    def _pretrain_from_history(
+        self, controllers: Mapping[tuple[int, str], DifficultyController], result: SessionResult
+    ) -> None:
+        """Earlier rounds to the controllers of the levels they belong to
+        (:func:`rehabarm.pretrain.stored_groups`)."""
+        wants = {i: self._want(phase) for i, phase in enumerate(self.protocol.difficulty_levels())}
+        data = stored_groups(self.history, wants, self.protocol.difficulty.controller.k_range)
+        for key, rounds in data.items():
+            controllers[key].pretrain([r[0] for r in rounds], [r[1] for r in rounds])
+        groups = {f"{level}/{side}": len(v) for (level, side), v in sorted(data.items())}
+        self._event(
+            result,
+            EventRecord(
+                0.0,
+                None,
+                "session",
+                "Pretrained",
+                {"rounds": len(self.history), "source": "stored", "groups": groups},
+            ),
+        )
+
     def _pretrain(
         self, controllers: Mapping[tuple[int, str], DifficultyController], result: SessionResult
     ) -> None:
-        """The in-silico sweep: rounds of each difficulty phase at random levels in the
-        allowed range, measured like any round, given to the controllers (not stored)."""
+        """The in-silico sweep (:func:`rehabarm.pretrain.sweep_plan`), measured like any round
+        and given to the controllers (not stored)."""
         levels = self.protocol.difficulty_levels()
         n = self.protocol.difficulty.pretrain_rounds
-        rng = np.random.default_rng(self.seed + 7919)
-        lo, hi = self.protocol.difficulty.controller.k_range
-        sweep = []
         plans = plan_rounds(self.protocol.model_copy(update={"phases": levels}), self.workspaces, 0)
-        by_level: dict[int, list[PlannedRound]] = {}
-        for r in plans:
-            by_level.setdefault(r.level or 0, []).append(r)
-        # level by level, k rising gradually over the allowed range: a subject whose k jumps
-        # every round never matches its internal model to it (it adapts within about a
-        # second), which a session, changing k by at most max_step a round, does not see
-        per_level = -(-n // len(levels))
-        ks = np.empty((0, 2))
-        for level in range(len(levels)):
-            count = min(per_level, n - level * per_level)
-            if count <= 0:
-                break
-            block = np.sort(rng.uniform(max(lo, 0.005), hi, size=(count, 2)), axis=0)
-            for j in range(count):
-                template = by_level[level][j % 2]
-                sweep.append(
-                    PlannedRound(
-                        len(sweep),
-                        template.phase,
-                        level,
-                        template.tasks,
-                        template.duration_s,
-                        template.movement_s,
-                    )
-                )
-            ks = np.vstack([ks, block])
+        sweep, ks = sweep_plan(
+            plans, n, self.protocol.difficulty.controller.k_range, self.seed + 7919
+        )
         first_k = {s: float(ks[0, j]) for j, s in enumerate(SIDES)}
         loop = self._loop(sweep, first_k, self.seed + 1, in_silico=True)
-        data: dict[tuple[int, str], list[tuple[float, list[float]]]] = {}
+        data: Groups = {}
         still = 0
         try:
             self._start(loop)

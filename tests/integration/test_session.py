@@ -505,3 +505,79 @@ def _run_expecting_abort(runner: SessionRunner):
     with pytest.raises(SessionError) as info:
         runner.run()
     return info.value.result
+
+
+LEVELS = """\
+name = "levels"
+[difficulty]
+pretrain_rounds = 40
+[difficulty.controller]
+tie_break = "least_assistance"
+[indicators]
+segmentation = "speed"
+onset_fraction = 0.05
+[[phases]]
+name = "fast"
+rounds = 6
+task = "reach"
+learner = "difficulty"
+duration_s = 2.5
+"""
+
+
+def test_stored_rounds_pretrain_a_later_session(tmp_path: Path, subject: Subject, spaces) -> None:
+    """The paper's "1,200 groups from earlier sessions": the reach rounds of a stored session
+    pre-train the next one's networks, level by level; rounds of another level are not used."""
+    url = f"sqlite:///{tmp_path / 'history.db'}"
+    first = write_protocol(tmp_path, LEVELS, "first.toml")
+    other = write_protocol(
+        tmp_path, LEVELS.replace("duration_s = 2.5", "duration_s = 3.5"), "o.toml"
+    )
+    with open_store(url) as store:
+        a = SessionRunner(first.protocol, subject, store=store, workspaces=spaces, seed=0).run()
+        b = SessionRunner(other.protocol, subject, store=store, workspaces=spaces, seed=1).run()
+        history = store.rounds(a.session_id) + store.rounds(b.session_id)
+        later = SessionRunner(
+            first.protocol, subject, store=store, workspaces=spaces, seed=2, pretrain=False,
+            history=history,
+        ).run()  # fmt: skip
+        events = store.events(later.session_id)
+        assert store.session(later.session_id).config["history_rounds"] == 12
+    (pretrained,) = [e for e in events if e.cause == "Pretrained"]
+    # the 6 rounds of the same level, per side; the 6 of the 3.5 s level are another level's
+    assert pretrained.values == {
+        "rounds": 12,
+        "source": "stored",
+        "groups": {"0/left": 6, "0/right": 6},
+    }
+    first_decision = later.rounds[0].sides["left"].decision
+    assert first_decision["round"] == 7  # the six stored rounds and this one
+    assert first_decision["mode"] == "topsis"  # informative at once: no cold start
+    cold = SessionRunner(first.protocol, subject, workspaces=spaces, seed=2, pretrain=False).run()
+    assert cold.rounds[0].sides["left"].decision["mode"] == "explore"
+    assert [e.cause for e in cold.events if e.cause == "Pretrained"] == []
+
+
+def test_cli_pretrains_from_a_stored_session(tmp_path: Path) -> None:
+    (tmp_path / "levels.toml").write_text(LEVELS, encoding="utf-8")
+    url = f"sqlite:///{tmp_path / 'cli.db'}"
+    run = [EXE, "session", "run", "--protocol", str(tmp_path / "levels.toml"), "--height-mm",
+           "1750", "--db", url, "--json"]  # fmt: skip
+    done = subprocess.run(run, capture_output=True, text=True, timeout=300, check=False)
+    assert done.returncode == 0, done.stderr
+    earlier = json.loads(done.stdout)["session"]
+    done = subprocess.run(
+        [*run, "--pretrain-from", str(earlier), "--no-sweep"],
+        capture_output=True, text=True, timeout=300, check=False,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    with open_store(url) as store:
+        events = store.events(json.loads(done.stdout)["session"])
+    assert [(e.cause, e.values["source"]) for e in events if e.cause == "Pretrained"] == [
+        ("Pretrained", "stored")
+    ]
+    missing = subprocess.run(
+        [*run, "--pretrain-from", "99"], capture_output=True, text=True, timeout=300, check=False
+    )
+    assert missing.returncode == 2
+    assert "no session with id 99" in missing.stderr

@@ -1,0 +1,73 @@
+"""The RBF networks' pre-training data: stored rounds grouped by level, the in-silico sweep."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rehabarm import Setup, Subject, build_workspaces
+from rehabarm.desired import desired_indicators
+from rehabarm.plan import plan_rounds
+from rehabarm.pretrain import stored_groups, sweep_plan
+from rehabarm.protocol import load_protocol
+from rehabarm.records import RoundRecord, SideRound
+
+SLOW = desired_indicators(0.22672, duration_s=4.5)
+FAST = desired_indicators(0.22672, duration_s=1.5)
+
+
+def side(want, k: float, measured: tuple[float, float, float] | None) -> SideRound:
+    keys = ("peak_speed_m_s", "smoothness", "duration_s")
+    return SideRound(
+        k=k,
+        eta_per_m2=530.0,
+        desired={key: getattr(want, key) for key in keys},
+        measured=None if measured is None else dict(zip(keys, measured, strict=True)),
+    )
+
+
+def round_of(index: int, left: SideRound, right: SideRound, status: str = "done") -> RoundRecord:
+    return RoundRecord(index, "level", "reach", 0, 0.0, 5.0, status, {"left": left, "right": right})  # type: ignore[arg-type]
+
+
+def test_rounds_go_to_the_level_they_were_measured_against() -> None:
+    history = [
+        round_of(0, side(SLOW, 0.03, (0.08, 0.5, 4.0)), side(FAST, 0.07, (0.25, 0.6, 1.4))),
+        round_of(1, side(SLOW, 0.02, (0.07, 0.5, 4.4)), side(SLOW, 0.02, None)),  # no indicators
+        round_of(2, side(SLOW, 0.5, (0.07, 0.5, 4.4)), side(SLOW, 0.02, (0.07, 0.5, 4.4))),
+        round_of(
+            3, side(SLOW, 0.03, (0.08, 0.5, 4.0)), side(SLOW, 0.03, (0.0, 0.0, 0.0)), "faulted"
+        ),
+    ]
+    groups = stored_groups(history, {0: SLOW, 3: FAST}, (0.0, 0.12))
+    # round 2's left k is outside the range; round 3 faulted
+    assert sorted(groups) == [(0, "left"), (0, "right"), (3, "right")]
+    k, errors = groups[0, "left"][0]
+    assert k == 0.03
+    assert errors == pytest.approx([SLOW.peak_speed_m_s - 0.08, SLOW.smoothness - 0.5, 0.5])
+    assert [k for k, _ in groups[0, "left"]] == [0.03, 0.02]
+    assert len(groups[3, "right"]) == 1
+    # a level with other desired indicators takes none of them
+    assert stored_groups(history, {1: desired_indicators(0.22672, duration_s=3.5)}, (0, 1)) == {}
+
+
+def test_the_sweep_covers_each_level_in_turn_with_k_rising() -> None:
+    protocol = load_protocol("experiment2")
+    spaces = build_workspaces(Subject(height_mm=1750), Setup(), samples=20_000, seed=0)
+    levels = protocol.difficulty_levels()
+    plans = plan_rounds(protocol.model_copy(update={"phases": levels}), spaces, 0)
+    sweep, ks = sweep_plan(plans, 42, (0.0, 0.12), seed=3)
+    assert len(sweep) == 42
+    assert ks.shape == (42, 2)
+    assert [r.index for r in sweep] == list(range(42))
+    assert [r.level for r in sweep] == [0] * 11 + [1] * 11 + [2] * 11 + [3] * 9
+    for level in range(4):
+        block = ks[[r.level == level for r in sweep]]
+        assert (np.diff(block, axis=0) >= 0).all()  # rising within a level
+        assert ((block >= 0.005) & (block <= 0.12)).all()
+    # the reaches alternate direction, as a session's do
+    assert sweep[0].tasks != sweep[1].tasks
+    assert sweep[0].tasks == sweep[2].tasks
+    again, ks_again = sweep_plan(plans, 42, (0.0, 0.12), seed=3)
+    assert np.array_equal(ks, ks_again)
+    assert again == sweep
