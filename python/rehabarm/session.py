@@ -601,19 +601,17 @@ class SessionRunner:
         (:func:`rehabarm.pretrain.stored_groups`)."""
         wants = {i: self._want(phase) for i, phase in enumerate(self.protocol.difficulty_levels())}
         data = stored_groups(self.history, wants, self.protocol.difficulty.controller.k_range)
+        groups = {f"{level}/{side}": len(v) for (level, side), v in sorted(data.items())}
+        self._pretrained(controllers, data, result, rounds=len(self.history), source="stored",
+                         groups=groups)  # fmt: skip
+
+    def _pretrained(
+        self, controllers: Mapping, data: Groups, result: SessionResult, **values: Any
+    ) -> None:
+        """Give `data` to the controllers and record it as a ``Pretrained`` event."""
         for key, rounds in data.items():
             controllers[key].pretrain([r[0] for r in rounds], [r[1] for r in rounds])
-        groups = {f"{level}/{side}": len(v) for (level, side), v in sorted(data.items())}
-        self._event(
-            result,
-            EventRecord(
-                0.0,
-                None,
-                "session",
-                "Pretrained",
-                {"rounds": len(self.history), "source": "stored", "groups": groups},
-            ),
-        )
+        self._event(result, EventRecord(0.0, None, "session", "Pretrained", values))
 
     def _pretrain(
         self, controllers: Mapping[tuple[int, str], DifficultyController], result: SessionResult
@@ -653,18 +651,8 @@ class SessionRunner:
                     data.setdefault((planned.level or 0, side), []).append((float(kk[j]), errors))
         finally:
             loop.close()
-        for key, rounds in data.items():
-            controllers[key].pretrain([r[0] for r in rounds], [r[1] for r in rounds])
-        self._event(
-            result,
-            EventRecord(
-                0.0,
-                None,
-                "session",
-                "Pretrained",
-                {"rounds": n, "source": "in silico", "sides_without_movement": still},
-            ),
-        )
+        self._pretrained(controllers, data, result, rounds=n, source="in silico",
+                         sides_without_movement=still)  # fmt: skip
 
 
 def _with_eta0(learner: EtaLearner, eta0: float) -> EtaLearner:
