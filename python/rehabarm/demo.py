@@ -163,9 +163,10 @@ def _table(subjects: list[dict[str, Any]]) -> Table:
         "the levels",
         box=box.SIMPLE_HEAD,
         pad_edge=False,
+        collapse_padding=True,
     )
     for column in ("subject", "side", "eta (n)", "k per level", "P mm/s", "S", "D s", "min p"):
-        table.add_column(column)
+        table.add_column(column, no_wrap=column == "k per level")
     for s in subjects:
         rmse = s["rmse"] or {}
         ps = [p for p in s["ttest_p"] or [] if p is not None]
@@ -177,8 +178,8 @@ def _table(subjects: list[dict[str, Any]]) -> Table:
                 f"{_fmt(s['eta_final'][side], '.0f')} ({_fmt(s['eta_rounds'][side], 'd')})",
                 " ".join(f"{k:.3f}" for k in ks),
                 _fmt(rmse.get("peak_speed_mm_s"), ".1f"),
-                _fmt(rmse.get("smoothness"), ".3f"),
-                _fmt(rmse.get("duration_s"), ".3f"),
+                _fmt(rmse.get("smoothness"), ".2f"),
+                _fmt(rmse.get("duration_s"), ".2f"),
                 _fmt(min(ps) if ps else None, ".2f"),
             )
     return table
