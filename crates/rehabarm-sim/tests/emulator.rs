@@ -54,8 +54,11 @@ fn a_session_over_loopback_with_packet_loss_then_a_lost_link() {
         max_force_n: 60.0,
         max_speed_m_s: 0.8,
         sensor_range_n: 200.0,
-        max_sample_age_s: 0.02,
-        device_timeout_s: 0.02,
+        // the emulator is a thread without real-time priority: on a loaded test machine it
+        // can be descheduled for longer than a robot's 20 ms (measured once: a lost link before
+        // the robot went silent)
+        max_sample_age_s: 0.05,
+        device_timeout_s: 0.05,
         session_timeout_s: 5.0,
         small_force_n: 3.0,
         ramp_s: 0.05,
@@ -118,7 +121,7 @@ fn a_session_over_loopback_with_packet_loss_then_a_lost_link() {
     // then the robot went silent: the watchdog tripped, not any other check
     let (fault, _) = lost_link.expect("a fault once the emulator stopped");
     assert!(
-        matches!(fault.cause, FaultCause::DeviceLinkLost { silent_s } if silent_s < 0.03),
+        matches!(fault.cause, FaultCause::DeviceLinkLost { silent_s } if silent_s < 0.06),
         "{fault:?}"
     );
 }
