@@ -22,19 +22,12 @@ from rehabarm import Setup, Subject, analysis, build_workspaces
 from rehabarm.protocol import read_protocol
 from rehabarm.session import SessionRunner
 
-#: Tables 1-2 of Miao et al. 2024: k per level, (left, right), subject 1 and subject 2
-PAPER_K = np.array(
-    [
-        [[0.0159, 0.0166], [0.0231, 0.0241], [0.0492, 0.0498], [0.0764, 0.0791]],
-        [[0.0232, 0.0245], [0.0312, 0.0337], [0.0582, 0.0611], [0.0776, 0.0808]],
-    ]
-)
 HEIGHTS_MM = (1750.0, 1780.0)
 ETA0 = {"left": 530.0, "right": 560.0}  # the paper's result of experiment 1
 
 
-def learned_k(args: tuple[float, float, int]) -> np.ndarray:
-    """k per level (4, 2: left, right) that experiment 2 learns for one subject and effort."""
+def learned_k(args: tuple[float, float, int]) -> dict[str, list[float]]:
+    """k per level and side that experiment 2 learns for one subject and effort."""
     height_mm, effort_n, seed = args
     subject = Subject(height_mm=height_mm)
     spaces = build_workspaces(subject, Setup(), samples=1_000_000, seed=0)
@@ -46,8 +39,7 @@ def learned_k(args: tuple[float, float, int]) -> np.ndarray:
         eta0=ETA0,
         effort_n=effort_n,
     ).run()
-    k = analysis.k_per_level(result.rounds)
-    return np.column_stack([k["left"], k["right"]])
+    return analysis.k_per_level(result.rounds)
 
 
 def main() -> None:
@@ -59,14 +51,15 @@ def main() -> None:
     jobs = [(h, e, args.seed) for e in efforts for h in HEIGHTS_MM]
     with ProcessPoolExecutor(max_workers=2) as pool:
         ks = list(pool.map(learned_k, jobs))
-    paper = PAPER_K.mean(axis=0)  # (4, 2)
+    paper = analysis.PAPER_K_PER_LEVEL.mean(axis=0)  # (4, 2)
     print("F_c [N]  RMS log error  k per level (left), 1750 mm | 1780 mm")
     scores = []
     for i, effort in enumerate(efforts):
         pair = ks[2 * i : 2 * i + 2]
-        score = float(np.sqrt(np.mean([np.log(k / paper) ** 2 for k in pair])))
+        # both subjects weigh alike: the RMS of their two RMS errors
+        score = float(np.sqrt(np.mean([analysis.paper_k_error(k) ** 2 for k in pair])))
         scores.append(score)
-        left = " | ".join(" ".join(f"{v:.4f}" for v in k[:, 0]) for k in pair)
+        left = " | ".join(" ".join(f"{v:.4f}" for v in k["left"]) for k in pair)
         print(f"{effort:7.2f}  {score:13.3f}  {left}")
     print(f"paper (mean of the two subjects, left): {' '.join(f'{v:.4f}' for v in paper[:, 0])}")
     print(f"best: F_c = {efforts[int(np.argmin(scores))]:g} N")

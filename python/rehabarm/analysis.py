@@ -28,6 +28,7 @@ from rehabarm.records import INDICATOR_KEYS, EventRecord, RoundRecord, SessionIn
 from rehabarm.subject import SIDES
 
 __all__ = [
+    "PAPER_K_PER_LEVEL",
     "REACH_TASKS",
     "TRACE_TASKS",
     "EtaStep",
@@ -39,6 +40,7 @@ __all__ = [
     "k_per_level",
     "level_rounds",
     "levels",
+    "paper_k_error",
     "reach_pairs",
     "rmse",
     "summary",
@@ -48,6 +50,14 @@ REACH_TASKS = ("reach", "mirror_reach")  #: tasks with performance indicators (E
 TRACE_TASKS = ("trace", "mirror_trace")  #: boundary-tracing tasks (eta learning, Eq 8-11)
 
 BOTH = "both"  #: the side name of a test on the two handles together
+
+#: Tables 1-2: the learned k per level (T1-T4) and side (left, right), subject 1 and subject 2
+PAPER_K_PER_LEVEL = np.array(
+    [
+        [[0.0159, 0.0166], [0.0231, 0.0241], [0.0492, 0.0498], [0.0764, 0.0791]],
+        [[0.0232, 0.0245], [0.0312, 0.0337], [0.0582, 0.0611], [0.0776, 0.0808]],
+    ]
+)
 
 #: RMSE keys and the factor from the indicator's SI unit (peak speed m/s -> mm/s).
 _RMSE_KEYS = {
@@ -125,6 +135,16 @@ class EtaStep:
     deviation_m: float  #: mean deviation (Eq 11) [m]; NaN when not recorded
     converged: bool  #: the learner's decision said so (False when no learner ran)
     eta_next: float  #: eta chosen for the next round [1/m^2] (the round's eta without a learner)
+
+
+def paper_k_error(k: dict[str, list[float]]) -> float:
+    """RMS of ``log(k / k_paper)`` over the four levels and both sides (:func:`k_per_level`'s
+    result), against the mean of the paper's two subjects per level and side (Tables 1-2: the
+    paper does not say which subject is which)."""
+    ours = np.column_stack([k[s] for s in SIDES])
+    if ours.shape != PAPER_K_PER_LEVEL.shape[1:] or not (ours > 0).all():
+        raise InputError(f"k per level {k}: expected four positive values per side")
+    return float(np.sqrt(np.mean(np.log(ours / PAPER_K_PER_LEVEL.mean(axis=0)) ** 2)))
 
 
 def eta_steps(rounds: Iterable[RoundRecord]) -> dict[str, list[EtaStep]]:

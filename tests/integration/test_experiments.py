@@ -10,7 +10,6 @@ from __future__ import annotations
 import itertools
 import json
 
-import numpy as np
 import pytest
 
 from rehabarm import Setup, Subject, analysis, build_workspaces
@@ -52,13 +51,6 @@ def test_learned_k_grows_with_task_speed(sessions):
         assert all(b > a for a, b in itertools.pairwise(ks)), (side, ks)
 
 
-#: Tables 1-2: k per level, (left, right), the paper's subject 1 and subject 2
-PAPER_K = np.array(
-    [
-        [[0.0159, 0.0166], [0.0231, 0.0241], [0.0492, 0.0498], [0.0764, 0.0791]],
-        [[0.0232, 0.0245], [0.0312, 0.0337], [0.0582, 0.0611], [0.0776, 0.0808]],
-    ]
-)
 #: the issue's bounds: twice the larger of the paper's two RMSE (26.24 mm/s, 0.06, 0.12 s)
 RMSE_BOUND = {"peak_speed_mm_s": 52.0, "smoothness": 0.12, "duration_s": 0.24}
 
@@ -68,9 +60,8 @@ def test_learned_k_near_tables_1_2(sessions):
     error 0.2 over both subjects): the fit holds for each subject."""
     _, _, _, second = sessions
     k = analysis.k_per_level(second.rounds)
-    ours = np.column_stack([k["left"], k["right"]])
-    error = np.sqrt(np.mean(np.log(ours / PAPER_K.mean(axis=0)) ** 2))
-    assert error < 0.3, (ours.tolist(), error)
+    error = analysis.paper_k_error(k)
+    assert error < 0.3, (k, error)
 
 
 def rmse_of(sessions) -> dict[str, float]:

@@ -266,3 +266,16 @@ def test_summary_of_each_experiment() -> None:
     assert aborted["ttest_p"] is None
     assert "t-tests left out" in aborted["notes"][0]
     assert aborted["k_per_level"]["left"] == [0.02, 0.04, 0.06, 0.08]
+
+
+def test_paper_k_error_is_the_rms_log_ratio_to_tables_1_2() -> None:
+    mean = analysis.PAPER_K_PER_LEVEL.mean(axis=0)  # (level, side)
+    same = {"left": list(mean[:, 0]), "right": list(mean[:, 1])}
+    assert analysis.paper_k_error(same) == pytest.approx(0.0, abs=1e-12)
+    scaled = {side: [v * np.exp(0.1) for v in ks] for side, ks in same.items()}
+    assert analysis.paper_k_error(scaled) == pytest.approx(0.1)
+    # half the values 10 % high, half 10 % low: still an RMS of log(1.1)
+    mixed = {"left": [v * 1.1 for v in same["left"]], "right": [v / 1.1 for v in same["right"]]}
+    assert analysis.paper_k_error(mixed) == pytest.approx(np.log(1.1))
+    with pytest.raises(InputError, match="four positive values"):
+        analysis.paper_k_error({"left": [0.1] * 3, "right": [0.1] * 3})
