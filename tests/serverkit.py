@@ -17,7 +17,7 @@ WS = "ws://127.0.0.1:8000/ws/live"
 CSRF = {"X-Rehabarm-Request": "1"}
 SAMPLES = 50_000  #: workspace samples per side: coarser than the default, quicker
 
-#: 2 reaches of 1 s + 0.3 s rest: a session of 2.6 s
+#: 2 reaches of 1 s (1.5 s allowed) + 0.3 s rest: a session of 3.6 s
 TINY = """
 name = "tiny"
 description = "two short reaches (tests)"
@@ -30,7 +30,7 @@ k = 0.08
 duration_s = 1.0
 rest_s = 0.3
 """
-#: 6 reaches of 2 s + 0.5 s rest: long enough to pause, e-stop, reset and stop
+#: 6 reaches of 2 s (3 s allowed) + 0.5 s rest: long enough to pause, e-stop, reset and stop
 LONG = TINY.replace('"tiny"', '"long"').replace("rounds = 2", "rounds = 6")
 LONG = LONG.replace("duration_s = 1.0", "duration_s = 2.0").replace("rest_s = 0.3", "rest_s = 0.5")
 

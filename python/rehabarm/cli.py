@@ -618,7 +618,9 @@ def session_run(
     if not 0.0 <= fm_ue <= 66.0:
         raise InputError(f"--fm-ue {fm_ue:g}: expected a Fugl-Meyer UE score in [0, 66]")
     with open_store(database_url(db)) as store:  # before the robot moves
-        history = [r for i in pretrain_from or [] for r in store.rounds(store.session(i).id)]
+        for i in pretrain_from or []:
+            store.session(i)  # an InputError naming a session that is not there
+        history = [r for i in pretrain_from or [] for r in store.rounds(i)]
         result = SessionRunner(
             source.protocol,
             subject,

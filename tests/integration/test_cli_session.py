@@ -18,19 +18,10 @@ import pyarrow.parquet as pq
 import pytest
 
 from rehabarm.store import ABORT_REASON, open_store
+from serverkit import TINY
 
 EXE = str(Path(sys.executable).with_name("rehabarm"))
 
-TINY = """\
-name = "tiny"
-[[phases]]
-name = "reach"
-rounds = 2
-task = "reach"
-k = 0.08
-duration_s = 1.0
-rest_s = 0.3
-"""
 #: Many short rounds: minutes of work for the runner, killed after the second.
 MANY = """\
 name = "many"

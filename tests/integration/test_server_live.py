@@ -76,7 +76,7 @@ def test_a_session_streams_frames_profiles_rounds_and_its_end(tmp_path: Path) ->
     assert {f["state"] for f in frames} <= {"ready", "running"}
     t = [f["t_s"] for f in frames]
     assert t == sorted(t)
-    assert t[-1] - t[0] > 2.0  # the whole 2.6 s session is shown
+    assert t[-1] - t[0] > 2.0  # the whole session (3.6 s) is shown
     for side in ("left", "right"):
         x = np.array([f["sides"][side]["x_mm"] for f in frames])
         assert np.ptp(x) > 100.0  # the reach of 170 mm in x is seen moving
