@@ -1,0 +1,126 @@
+"""The paper's two experiments in silico, per seed: the figures of docs/guide/sessions.md.
+
+For each seed and each demo subject: experiment 1, then experiment 2 from the eta it learnt
+(as ``rehabarm demo`` does for seed 0), and what the issue's criteria and the guide's analysis
+of them read from the rounds:
+
+- eta learnt per side and the rounds it took;
+- k per level and side, and its RMS log error against Tables 1-2;
+- the RMSE of the 40 rounds of experiment 2;
+- how many of the 18 paired t-tests give p < 0.05;
+- the mean hand force per level, of its last five rounds (both hands);
+- the duration error of each level's first round, and the duration RMSE without those rounds;
+- the paper's pooled design: per hand, both subjects' rounds of a trial paired with the other
+  trial's, 12 tests.
+
+    .venv/bin/python tools/in_silico.py [--seeds 0,1,2,3,4] [--trace-inset-mm -8]
+
+``--trace-inset-mm`` runs experiment 1 with another trace aim than its file's (the sweep of
+that calibration in docs/guide/sessions.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+from scipy import stats
+
+from rehabarm import Setup, Subject, analysis, build_workspaces
+from rehabarm.demo import DEMO_HEIGHTS_MM
+from rehabarm.protocol import read_protocol
+from rehabarm.records import RoundRecord
+from rehabarm.session import SessionRunner
+from rehabarm.subject import SIDES
+
+
+def experiments(args: tuple[float, int, float | None]) -> tuple[dict, list[RoundRecord]]:
+    """Both experiments for one subject and seed: experiment 1's convergence, experiment 2's
+    rounds."""
+    height_mm, seed, inset_mm = args
+    subject = Subject(height_mm=height_mm)
+    spaces = build_workspaces(subject, Setup(), samples=1_000_000, seed=0)
+    protocol = read_protocol("experiment1").protocol
+    if inset_mm is not None:
+        phases = [
+            p if p.is_reach else p.model_copy(update={"trace_inset_mm": inset_mm})
+            for p in protocol.phases
+        ]
+        protocol = protocol.model_copy(update={"phases": phases})
+    first = SessionRunner(protocol, subject, workspaces=spaces, seed=seed).run()
+    second = SessionRunner(
+        read_protocol("experiment2").protocol,
+        subject,
+        workspaces=spaces,
+        seed=seed,
+        eta0=first.eta_final,
+    ).run()
+    return analysis.eta_convergence(first.rounds), second.rounds
+
+
+def force(r: RoundRecord) -> float:
+    return float(np.mean([r.sides[s].mean_force_human_n for s in SIDES]))
+
+
+def duration_errors(rounds: list[RoundRecord]) -> np.ndarray:
+    """desired - measured duration [s], (rounds, sides)."""
+    return np.array(
+        [[r.sides[s].desired["duration_s"] - r.sides[s].measured["duration_s"] for s in SIDES]
+         for r in rounds]
+    )  # fmt: skip
+
+
+def describe(height_mm: float, seed: int, eta: dict, rounds: list[RoundRecord]) -> None:
+    k = analysis.k_per_level(rounds)
+    by_level = analysis.level_rounds(rounds)
+    rmse = analysis.rmse([r for r in rounds if r.level is not None])
+    low = sum(1 for t in analysis.force_ttests(rounds) if not t.p > 0.05)
+    converged = [np.mean([force(r) for r in rs[5:]]) for rs in by_level.values()]
+    first = [duration_errors(rs[:1])[0, 0] for rs in by_level.values()]
+    rest = np.vstack([duration_errors(rs[1:]) for rs in by_level.values()])
+    print(
+        f"{height_mm:.0f} mm, seed {seed}: eta "
+        + ", ".join(f"{s} {e:.0f} in {n}" for s, (e, n) in eta.items())
+        + f"; k left {k['left']}, right {k['right']} (RMS log error vs Tables 1-2 "
+        f"{analysis.paper_k_error(k):.3f}); RMSE {rmse['peak_speed_mm_s']:.1f} mm/s, "
+        f"{rmse['smoothness']:.3f}, {rmse['duration_s']:.2f} s; {low} of 18 t-tests p < 0.05; "
+        f"converged force per level {np.round(converged, 2).tolist()} N; first-round duration "
+        f"error per level {np.round(first, 2).tolist()} s (left); duration RMSE without the "
+        f"first rounds {np.sqrt(np.mean(rest**2)):.2f} s"
+    )
+
+
+def pooled(both: list[list[RoundRecord]]) -> None:
+    """The paper's Figure 10 design: per hand, both subjects' rounds, trial against trial."""
+    by = [analysis.level_rounds(rounds) for rounds in both]
+    for side in SIDES:
+        ps = []
+        for a, b in itertools.combinations(range(4), 2):
+            x = [r.sides[side].mean_force_human_n for levels in by for r in levels[a]]
+            y = [r.sides[side].mean_force_human_n for levels in by for r in levels[b]]
+            ps.append(float(stats.ttest_rel(x, y).pvalue))
+        print(f"  pooled, {side}: p = {', '.join(f'{p:.3f}' for p in ps)}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", default="0")
+    parser.add_argument("--trace-inset-mm", type=float, default=None)
+    args = parser.parse_args()
+    seeds = [int(s) for s in args.seeds.split(",")]
+    jobs = [(h, s, args.trace_inset_mm) for s in seeds for h in DEMO_HEIGHTS_MM]
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        results = list(pool.map(experiments, jobs))
+    for seed in seeds:
+        both = []
+        for (h, s, _), (eta, rounds) in zip(jobs, results, strict=True):
+            if s == seed:
+                describe(h, s, eta, rounds)
+                both.append(rounds)
+        pooled(both)
+
+
+if __name__ == "__main__":
+    main()
