@@ -24,7 +24,11 @@ force, see the paper notes): ``k <- k * P_desired / P_measured``. Every move is 
 ``max_step`` per round and to the allowed range.
 
 **Pre-training** (the paper's 1,200 groups of indicators from earlier sessions) is an array of
-levels and errors given to :meth:`DifficultyController.pretrain`; it joins the history.
+levels and errors given to :meth:`DifficultyController.pretrain`; it joins the history. A
+controller whose pre-training is informative starts at the level its networks choose
+(:attr:`DifficultyController.start_`, mode ``"pretrained"``) instead of ``k0``: the paper's
+networks "skip the convergence procedure" (Discussion), which is what its Figure 8 and its
+duration RMSE of 0.02 s over all 40 rounds show. ``start = "k0"`` keeps the cold start.
 
 Every decision is kept, with its candidates' predicted errors, their costs and closeness, the
 chosen ``k`` and the reason, for storage and the dashboard.
@@ -127,6 +131,11 @@ class ControllerSettings(ConfigModel):
     alpha: Annotated[float, within(0.0, 1.0, "relative")] = Field(
         1e-6, description="ridge regularisation of the networks"
     )
+    start: Literal["pretrained", "k0"] = Field(
+        "pretrained",
+        description="the first round's level: the networks' choice when the pre-training is "
+        "informative (the paper's networks skip the convergence), or always k0",
+    )
     tie_break: Literal["nearest", "least_assistance"] = Field(
         "nearest",
         description="among equally close candidates (all within x*): the one nearest the "
@@ -156,12 +165,12 @@ class ControllerSettings(ConfigModel):
 class Decision:
     """One between-round decision, explained."""
 
-    round: int  #: rounds recorded when it was made
-    k_used: float  #: level of the round just finished
-    errors: tuple[float, float, float]  #: its errors [dP m/s, dS, dD s]
+    round: int  #: rounds recorded when it was made (pre-training excluded)
+    k_used: float  #: level of the round just finished (before the first round: k0)
+    errors: tuple[float, float, float] | None  #: its errors [dP m/s, dS, dD s] (None: no round)
     k_next: float  #: the chosen level
     reason: str  #: why, in words
-    mode: str  #: "explore" (cold start) or "topsis"
+    mode: str  #: "explore" (cold start), "topsis", or "pretrained" (before the first round)
     candidates: FloatArray | None = None  #: (C,) candidate levels
     predicted: FloatArray | None = None  #: (C, 3) predicted errors
     cost: FloatArray | None = None  #: (C, 3) criteria given to TOPSIS
@@ -173,7 +182,9 @@ class Decision:
         out: dict[str, Any] = {
             "round": self.round,
             "k_used": self.k_used,
-            "errors": dict(zip(INDICATORS, self.errors, strict=True)),
+            "errors": None
+            if self.errors is None
+            else dict(zip(INDICATORS, self.errors, strict=True)),
             "k_next": self.k_next,
             "reason": self.reason,
             "mode": self.mode,
@@ -220,6 +231,8 @@ class DifficultyController:
     )
     decisions_: list[Decision] = dataclass_field(default_factory=list, init=False)
     pretrained_: int = dataclass_field(default=0, init=False)
+    #: the first round's level chosen from the pre-training (None: the cold start at k0)
+    start_: Decision | None = dataclass_field(default=None, init=False)
 
     def __post_init__(self) -> None:
         p = self.desired_peak_speed_m_s
@@ -229,7 +242,9 @@ class DifficultyController:
     @property
     def k_(self) -> float:
         """The level to run the next round at."""
-        return self.decisions_[-1].k_next if self.decisions_ else self.settings.k0
+        if self.decisions_:
+            return self.decisions_[-1].k_next
+        return self.settings.k0 if self.start_ is None else self.start_.k_next
 
     def candidates(self) -> FloatArray:
         """The candidate levels, a uniform grid over ``k_range``."""
@@ -253,6 +268,10 @@ class DifficultyController:
         self.history_k_ += ks.tolist()
         self.history_errors_ += [tuple(row) for row in es.tolist()]
         self.pretrained_ += len(ks)
+        if self.settings.start == "pretrained" and not self.decisions_ and self._informative():
+            k0 = self.settings.k0
+            k, why, arrays = self._choose(k0, limit=False)  # no round ran before it
+            self.start_ = Decision(0, k0, None, k, "pretrained: " + why, "pretrained", *arrays)
         return self
 
     def update(self, k: float, errors: ArrayLike) -> Decision:
@@ -285,7 +304,6 @@ class DifficultyController:
     def _decide(self, k: float, e: FloatArray) -> Decision:
         s = self.settings
         n = len(self.history_k_)
-        x_star = np.asarray(s.desired_min_error)
         if not self._informative():
             measured = self.desired_peak_speed_m_s - e[0]
             if measured <= 1e-6:
@@ -298,6 +316,15 @@ class DifficultyController:
             return Decision(
                 n, k, tuple(e), k_next, f"explore: {why} mm/s, k <- k P_d / P{note}", "explore"
             )
+        k_next, why, arrays = self._choose(k)
+        return Decision(n, k, tuple(e), k_next, why, "topsis", *arrays)
+
+    def _choose(self, k: float, limit: bool = True) -> tuple[float, str, tuple[FloatArray, ...]]:
+        """The TOPSIS choice from the networks fitted to the history, moving from level `k`
+        (at most ``max_step`` when `limit`): the chosen level, why, and the candidates' arrays
+        for the record."""
+        s = self.settings
+        x_star = np.asarray(s.desired_min_error)
         ks = np.asarray(self.history_k_)[:, None]
         errs = np.asarray(self.history_errors_)
         grid = self.candidates()
@@ -318,7 +345,7 @@ class DifficultyController:
             pick = int(best[np.argmin(grid[best])])  # among equals, the most challenging
         else:
             pick = int(best[np.argmin(np.abs(grid[best] - k))])  # among equals, the nearest
-        k_next, note = self._limit(k, float(grid[pick]))
+        k_next, note = self._limit(k, float(grid[pick])) if limit else (float(grid[pick]), "")
         within = bool(np.all(cost[pick] == 0.0))
         why = (
             f"TOPSIS: candidate {grid[pick]:.4f} (closeness {closeness[pick]:.3f}; predicted "
@@ -327,6 +354,4 @@ class DifficultyController:
         )
         if not feasible.any():
             why += "; no candidate within the Eq 21 thresholds, best of all taken"
-        return Decision(
-            n, k, tuple(e), k_next, why + note, "topsis", grid, predicted, cost, feasible, closeness
-        )
+        return k_next, why + note, (grid, predicted, cost, feasible, closeness)

@@ -40,7 +40,7 @@ from rehabarm.difficulty import DifficultyController
 from rehabarm.errors import CommandRefusedError, InputError, SessionError
 from rehabarm.indicators import measure
 from rehabarm.plan import PlannedRound, plan_rounds, reach_errors, reference, start_point
-from rehabarm.pretrain import Groups, stored_groups, sweep_plan
+from rehabarm.pretrain import Groups, one_movement, stored_groups, sweep_plan
 from rehabarm.protocol import Phase, Protocol
 from rehabarm.records import INDICATOR_KEYS, SAMPLE_SCHEMA, EventRecord, RoundRecord, SideRound
 from rehabarm.setup import Setup
@@ -608,9 +608,15 @@ class SessionRunner:
     def _pretrained(
         self, controllers: Mapping, data: Groups, result: SessionResult, **values: Any
     ) -> None:
-        """Give `data` to the controllers and record it as a ``Pretrained`` event."""
+        """Give `data` to the controllers and record it as a ``Pretrained`` event, with the
+        level each controller starts at when its networks chose it (``start_k``)."""
         for key, rounds in data.items():
             controllers[key].pretrain([r[0] for r in rounds], [r[1] for r in rounds])
+        values["start_k"] = {
+            f"{level}/{side}": c.start_.k_next
+            for (level, side), c in sorted(controllers.items())
+            if c.start_ is not None
+        }
         self._event(result, EventRecord(0.0, None, "session", "Pretrained", values))
 
     def _pretrain(
@@ -627,7 +633,7 @@ class SessionRunner:
         first_k = {s: float(ks[0, j]) for j, s in enumerate(SIDES)}
         loop = self._loop(sweep, first_k, self.seed + 1, in_silico=True)
         data: Groups = {}
-        still = 0
+        still = broken = 0
         try:
             self._start(loop)
             for planned, kk in zip(sweep, ks, strict=True):
@@ -647,12 +653,15 @@ class SessionRunner:
                     except InputError:  # the hand did not move (a handle far too stiff)
                         still += 1
                         continue
+                    if not one_movement(m, planned.phase.distance_m):
+                        broken += 1
+                        continue
                     errors = reach_errors(want, m)
                     data.setdefault((planned.level or 0, side), []).append((float(kk[j]), errors))
         finally:
             loop.close()
         self._pretrained(controllers, data, result, rounds=n, source="in silico",
-                         sides_without_movement=still)  # fmt: skip
+                         sides_without_movement=still, broken_reaches=broken)  # fmt: skip
 
 
 def _with_eta0(learner: EtaLearner, eta0: float) -> EtaLearner:

@@ -75,22 +75,34 @@ def test_rmse_of_peak_speed_and_smoothness_within_twice_the_papers(sessions):
         assert rmse[key] <= RMSE_BOUND[key], (key, rmse[key])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 7, not met: RMSE of duration 0.27 s (1750 mm) and 0.36 s (1780 mm), bound "
-    "0.24 s; the first rounds of each level (k from 0.1, max 0.02 a round) take up to 1 s longer "
-    "than desired (docs/guide/sessions.md)",
-)
-def test_rmse_of_duration_within_twice_the_papers(sessions):
+#: subjects whose duration RMSE misses the bound at seed 0 (issue 7), with the figure
+DURATION_MISSES = {
+    1780.0: "issue 7, not met: RMSE of duration 0.28 s at seed 0, bound 0.24 s (1750 mm: 0.22 s); "
+    "each level's reaches are 0.13-0.24 s slower than desired on average, within x* (0.5 s), "
+    "where the least-assistance controller stops, and alternate with the reach's direction "
+    "(docs/guide/sessions.md)"
+}
+
+
+@pytest.fixture
+def duration_miss(request, sessions):
+    """A strict xfail for a subject in DURATION_MISSES: the suite fails once it passes."""
+    subject, *_ = sessions
+    if subject.height_mm in DURATION_MISSES:
+        reason = DURATION_MISSES[subject.height_mm]
+        request.node.add_marker(pytest.mark.xfail(strict=True, reason=reason))
+
+
+def test_rmse_of_duration_within_twice_the_papers(sessions, duration_miss):
     rmse = rmse_of(sessions)
     assert rmse["duration_s"] <= RMSE_BOUND["duration_s"], rmse["duration_s"]
 
 
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 7, not met: 12-13 of 18 paired t-tests give p < 0.05; the hand force of the "
-    "first rounds of a level grows with its speed, and converged it is about 15 % higher at the "
-    "fastest level than at the slowest, which 10 pairs resolve (docs/guide/sessions.md)",
+    reason="issue 7, not met: 12 (1750 mm) and 8 (1780 mm) of 18 paired t-tests give p < 0.05; "
+    "the mean hand force rises 7-11 % from the slowest level to the fastest (2.41 to 2.68 N), "
+    "with a round-to-round spread that 10 pairs resolve (docs/guide/sessions.md)",
 )
 def test_paired_ttests_of_force_between_trials_give_p_above_005(sessions):
     _, _, _, second = sessions

@@ -66,7 +66,9 @@ def test_a_session_streams_frames_profiles_rounds_and_its_end(tmp_path: Path) ->
     sent = np.array([f["sent_unix_s"] for f in frames])
     rate_hz = (len(frames) - 1) / (sent[-1] - sent[0])
     assert rate_hz >= 30.0, rate_hz
-    assert np.diff(sent).max() < 0.2  # steady, no long gaps
+    # steady, no long gaps: 0.25 s was seen once in a full suite on 2 loaded cores (the session's
+    # 1 kHz thread and the test's own client share them); a stall of seconds is the defect
+    assert np.diff(sent).max() < 0.5
     seqs = [f["seq"] for f in frames]
     assert seqs == sorted(seqs)
     assert len(set(seqs)) == len(seqs)

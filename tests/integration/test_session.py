@@ -107,8 +107,14 @@ def test_stored_round_trip(store_url: str, tmp_path: Path, subject: Subject, spa
         stored = store.rounds(session)
         assert as_json(stored) == as_json(result.rounds)
         assert [e.cause for e in store.events(session)] == ["Pretrained"]
-        assert store.events(session)[0].values == {
-                "rounds": 40, "source": "in silico", "sides_without_movement": 0}  # fmt: skip
+        values = dict(store.events(session)[0].values)
+        start = values.pop("start_k")
+        # the sweep starts at k = 0.005, where reaches break into pieces (rehabarm.pretrain)
+        assert values == {"rounds": 40, "source": "in silico", "sides_without_movement": 0,
+                          "broken_reaches": 8}  # fmt: skip
+        # the networks chose each side's first level1 round, and it ran at their choice
+        (first_level,) = [r for r in stored if r.phase == "level1"][:1]
+        assert start == {f"0/{s}": pytest.approx(first_level.sides[s].k) for s in SIDES}
         for r in stored:
             samples = store.samples(session, round=r.index)
             assert abs(samples.num_rows - r.duration_s * 1000) <= 1, (r.index, samples.num_rows)
@@ -129,7 +135,7 @@ def test_stored_round_trip(store_url: str, tmp_path: Path, subject: Subject, spa
         assert stored[3].sides[side].eta_per_m2 == stored[2].sides[side].decision["eta_next"]
         assert stored[4].sides[side].eta_per_m2 == stored[3].sides[side].decision["eta_next"]
         assert result.eta_final[side] == stored[3].sides[side].decision["eta_next"]
-        assert stored[4].sides[side].k == 0.1  # difficulty.k0
+        assert stored[4].sides[side].k == start[f"0/{side}"]  # the networks' choice, not k0
         for a, b in ((4, 5), (5, 6)):
             assert stored[b].sides[side].k == pytest.approx(
                 stored[a].sides[side].decision["k_next"]
@@ -545,11 +551,14 @@ def test_stored_rounds_pretrain_a_later_session(tmp_path: Path, subject: Subject
         assert store.session(later.session_id).config["history_rounds"] == 12
     (pretrained,) = [e for e in events if e.cause == "Pretrained"]
     # the 6 rounds of the same level, per side; the 6 of the 3.5 s level are another level's
-    assert pretrained.values == {
-        "rounds": 12,
-        "source": "stored",
-        "groups": {"0/left": 6, "0/right": 6},
-    }
+    values = dict(pretrained.values)
+    start = values.pop("start_k")
+    assert values == {"rounds": 12, "source": "stored", "groups": {"0/left": 6, "0/right": 6}}
+    # the first session's networks chose its level at once, so its six rounds ran within less
+    # than min_spread of one k: too little to choose from before a round, which runs at k0;
+    # with it, the history is informative
+    assert start == {}
+    assert later.rounds[0].sides["left"].k == 0.1
     first_decision = later.rounds[0].sides["left"].decision
     assert first_decision["round"] == 7  # the six stored rounds and this one
     assert first_decision["mode"] == "topsis"  # informative at once: no cold start

@@ -48,14 +48,18 @@ def test_reaches_go_between_the_paper_targets(spaces: dict) -> None:
 
 
 def test_an_impaired_subject_moves_slower(spaces: dict, tmp_path: Path) -> None:
+    # k = 0.05: the 2.5 s reach takes a peak force of about 3.4 N, within the healthy
+    # comfortable effort (4 N) and beyond the impaired one (2 N at Fugl-Meyer 20)
     speeds = []
     for score in (66.0, 20.0):
-        r = simulate(Subject(height_mm=1765), Setup(), rounds=2, fm_ue=score, workspaces=spaces)
+        r = simulate(
+            Subject(height_mm=1765), Setup(), rounds=3, k=0.05, fm_ue=score, workspaces=spaces
+        )
         path = tmp_path / f"fm{score:.0f}.csv"
         r.write_csv(path)
         m = measure_recording(read_recording(path, require=("round", "side")))
         speeds.append(np.mean([x.indicators.peak_speed_m_s for x in m]))
-    assert speeds[1] < speeds[0]
+    assert speeds[1] < 0.8 * speeds[0], speeds  # measured 0.66 of it
 
 
 def test_cli_writes_samples_that_indicators_and_calibrate_read(

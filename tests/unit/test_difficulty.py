@@ -251,6 +251,35 @@ def test_pretraining_makes_the_first_decision_informed() -> None:
     assert first.k_next < 0.1  # 0.1 is too fast for this subject: move down at once
 
 
+def test_a_pretrained_controller_starts_where_its_networks_choose() -> None:
+    # the paper's networks "skip the convergence procedure": the first round already runs at
+    # the least assistance that meets x*, here found on the noise-free synthetic subject
+    duration = 2.5
+    rng = np.random.default_rng(12)
+    ks = np.sort(rng.uniform(0.005, 0.12, 600))
+    errors = np.array([synthetic_subject(k, duration, _NoNoise()) for k in ks])
+    settings = ControllerSettings(tie_break="least_assistance")
+    p_d = desired_indicators(L, duration_s=duration).peak_speed_m_s
+    fine = np.linspace(0.0, 0.12, 12_001)
+    x_star = np.array(settings.desired_min_error)
+    meets = [np.all(np.abs(synthetic_subject(k, duration, _NoNoise())) <= x_star) for k in fine]
+    least = fine[np.argmax(meets)]
+    c = DifficultyController(p_d, settings).pretrain(ks, errors)
+    assert c.start_ is not None
+    assert c.start_.mode == "pretrained"
+    assert c.start_.errors is None
+    assert c.start_.to_dict()["errors"] is None
+    assert c.k_ == c.start_.k_next == pytest.approx(least, abs=0.002), least
+    assert abs(c.k_ - settings.k0) > settings.max_step  # not limited: no round ran before it
+    # the cold start stays where it was asked for, or where there is too little to go on
+    assert DifficultyController(p_d, settings.model_copy(update={"start": "k0"})).pretrain(
+        ks, errors
+    ).k_ == pytest.approx(0.1)
+    few = DifficultyController(p_d, settings).pretrain(ks[:3], errors[:3])
+    assert few.start_ is None
+    assert few.k_ == pytest.approx(0.1)
+
+
 def test_bad_rounds_are_refused_and_do_not_corrupt_the_model() -> None:
     c = run_task(3.5, seed=4, rounds=5)
     before = (list(c.history_k_), list(c.history_errors_), len(c.decisions_), c.k_)

@@ -71,3 +71,30 @@ def test_the_sweep_covers_each_level_in_turn_with_k_rising() -> None:
     again, ks_again = sweep_plan(plans, 42, (0.0, 0.12), seed=3)
     assert np.array_equal(ks, ks_again)
     assert again == sweep
+
+
+def minimum_jerk(duration_s: float, length_m: float, t_s: np.ndarray) -> np.ndarray:
+    tau = np.clip(t_s / duration_s, 0.0, 1.0)
+    s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+    return np.column_stack([-0.4 + s * length_m, np.full_like(t_s, 0.2)])
+
+
+def test_a_reach_broken_into_pieces_is_not_one_movement() -> None:
+    from rehabarm.indicators import IndicatorSettings, measure
+    from rehabarm.pretrain import ONE_MOVEMENT_FRACTION, one_movement
+
+    settings = IndicatorSettings(segmentation="speed", onset_fraction=0.05)
+    t = np.arange(0, 6.0, 1e-3)
+    whole = measure(t, minimum_jerk(4.5, 0.2267, t), settings)
+    assert one_movement(whole, 0.2267)
+    # two reaches of half the distance with a pause: the segmentation measures one piece
+    first = minimum_jerk(1.5, 0.2267 / 2, t)
+    second = minimum_jerk(1.5, 0.2267 / 2, t - 3.0)
+    broken = first + second - np.array([-0.4, 0.2])
+    piece = measure(t, broken, settings)
+    assert piece.path_length_m == pytest.approx(0.2267 / 2, rel=0.05)
+    assert not one_movement(piece, 0.2267)
+    edge = piece.path_length_m / ONE_MOVEMENT_FRACTION  # the longest distance it still covers
+    assert one_movement(piece, edge * 0.999)
+    assert not one_movement(piece, edge * 1.001)
+    assert one_movement(piece, None)  # a task without targets' distance (a trace) is whole

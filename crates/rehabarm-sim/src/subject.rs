@@ -7,7 +7,9 @@
 //!   duration unless that would need more than a comfortable effort: the subject then plans a
 //!   slower reach, of the duration whose peak force (`1.875 L / (D k_plan)`) is its comfortable
 //!   effort, `D = max(D_d, 1.875 L / (k_plan F_c))`; `k_plan` is the speed per newton the last
-//!   movement gave (its speed over its force while pushing along it). People moving a
+//!   movement gave (its speed over its force while pushing along it). A task of a new pace
+//!   (a desired duration other than the last reach's) is first tried at that pace: the last
+//!   movement says what a different task cost, not this one. People moving a
 //!   load choose their movement time by the effort it costs and keep the speed profile smooth
 //!   rather than saturating (Shadmehr et al. 2010; Berret & Jean 2016), so the force a subject
 //!   puts into a reach depends on the robot's admittance, not on the task's speed.
@@ -214,6 +216,8 @@ pub struct VirtualSubject {
     // what the last movement taught for planning: sums of speed and force while pushing along it
     felt: [f64; 2],
     k_plan: f64,
+    // the desired duration of the last reach [s] (NaN before any)
+    last_desired_s: f64,
     // the noise's decay and gain and the tremor's rotation, per time step
     step_cache: Box<StepMemo<(f64, f64, [f64; 2])>>,
     tremor: [[f64; 2]; 2],
@@ -248,6 +252,7 @@ impl VirtualSubject {
             reach_duration_s: f64::NAN,
             felt: [0.0; 2],
             k_plan: params.admittance_prior,
+            last_desired_s: f64::NAN,
             step_cache: Box::new(StepMemo::new((0.0, 0.0, [1.0, 0.0]))),
             tremor: [
                 [tremor_phase[0].cos(), tremor_phase[0].sin()],
@@ -280,7 +285,13 @@ impl VirtualSubject {
         {
             let length = ((to[0] - from[0]).powi(2) + (to[1] - from[1]).powi(2)).sqrt();
             let effortful = 1.875 * length / (self.k_plan * self.params.effort_n);
-            self.reach_duration_s = duration_s.max(effortful);
+            let known = (duration_s / self.last_desired_s - 1.0).abs() < 0.01;
+            self.reach_duration_s = if known {
+                duration_s.max(effortful)
+            } else {
+                *duration_s // a new pace: tried as asked
+            };
+            self.last_desired_s = *duration_s;
         }
         if let Task::Trace { path, .. } = &task {
             let mut total = 0.0;

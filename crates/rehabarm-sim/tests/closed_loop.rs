@@ -127,15 +127,15 @@ fn an_impaired_subject_is_weaker_and_slower() {
     assert!(i < h);
 }
 
-/// `n` reaches back and forth of `duration` at level k (the left handle's task; the right
-/// rests): per reach, the duration the subject planned and the left handle's samples.
-fn reaches(k: f64, duration: f64, n: usize, params: SubjectParams) -> Vec<(f64, Vec<TickSample>)> {
+/// Reaches back and forth of the desired `durations` at level k (the left handle's task; the
+/// right rests): per reach, the duration the subject planned and the left handle's samples.
+fn reaches(k: f64, durations: &[f64], params: SubjectParams) -> Vec<(f64, Vec<TickSample>)> {
     let (mut c, mut dev) = setup(k, 11, params);
     c.tick(&mut dev, 0.0);
     c.supervisor().arm().unwrap();
     c.supervisor().start().unwrap();
     let (mut t, mut out) = (0.0, Vec::new());
-    for r in 0..n {
+    for (r, &duration) in durations.iter().enumerate() {
         let (from, to) = if r % 2 == 0 {
             (LEFT_START, LEFT_END)
         } else {
@@ -178,7 +178,7 @@ fn a_stiff_handle_slows_the_reach_to_a_comfortable_effort() {
     let length =
         ((LEFT_END[0] - LEFT_START[0]).powi(2) + (LEFT_END[1] - LEFT_START[1]).powi(2)).sqrt();
     // k = 0.01: the task's 2 s would take a peak force of 1.875 L / (D k) = 21 N
-    let stiff = reaches(0.01, 2.0, 3, p);
+    let stiff = reaches(0.01, &[2.0; 3], p);
     for (planned, samples) in &stiff[1..] {
         // planned from what the last reach gave: about k per newton, so D = 1.875 L / (k F_c)
         let expected = 1.875 * length / (0.01 * p.effort_n);
@@ -194,9 +194,29 @@ fn a_stiff_handle_slows_the_reach_to_a_comfortable_effort() {
         );
     }
     // k = 0.08: the task's 2 s take 2.7 N, within the effort; the subject keeps the task's pace
-    let free = reaches(0.08, 2.0, 3, p);
+    let free = reaches(0.08, &[2.0; 3], p);
     for (planned, _) in &free[1..] {
         assert_eq!(*planned, 2.0);
+    }
+}
+
+#[test]
+fn a_new_pace_is_first_tried_as_asked() {
+    // on a stiff handle (k = 0.02) a 6 s reach is within the comfortable effort (3.5 N); then 2 s is
+    // asked: the first 2 s reach is planned at 2 s (the last reach told what 6 s cost, not
+    // 2 s), the next from the effort the first one took, 1.875 L / (k F_c) = 5.3 s
+    let p = SubjectParams::healthy();
+    let length =
+        ((LEFT_END[0] - LEFT_START[0]).powi(2) + (LEFT_END[1] - LEFT_START[1]).powi(2)).sqrt();
+    let runs = reaches(0.02, &[6.0, 6.0, 2.0, 2.0, 2.0], p);
+    let planned: Vec<f64> = runs.iter().map(|(d, _)| *d).collect();
+    assert_eq!(planned[2], 2.0, "planned {planned:?}");
+    let effortful = 1.875 * length / (0.02 * p.effort_n);
+    for d in &planned[3..] {
+        assert!(
+            (d / effortful - 1.0).abs() < 0.2,
+            "planned {planned:?}, expected about {effortful} s after the first 2 s reach"
+        );
     }
 }
 
@@ -206,7 +226,7 @@ fn the_arms_damping_does_not_brake_the_planned_movement() {
     // a passive damping acting on the whole velocity (10 N s/m, 2.8 N at 0.28 m/s) would not
     let length =
         ((LEFT_END[0] - LEFT_START[0]).powi(2) + (LEFT_END[1] - LEFT_START[1]).powi(2)).sqrt();
-    let runs = reaches(0.1, 1.5, 3, SubjectParams::healthy());
+    let runs = reaches(0.1, &[1.5; 3], SubjectParams::healthy());
     let (planned, samples) = &runs[2];
     let peak = peak_speed(samples, 0);
     let expected = 1.875 * length / planned;
