@@ -23,7 +23,19 @@ from rehabarm.sim import task_tuple, trace_path
 from rehabarm.subject import SIDES
 from rehabarm.workspace import Workspace
 
-__all__ = ["TRACE_START_S", "PlannedRound", "plan_rounds", "reach_errors", "start_point"]
+__all__ = [
+    "ONE_MOVEMENT_FRACTION",
+    "TRACE_START_S",
+    "PlannedRound",
+    "one_movement",
+    "plan_rounds",
+    "reach_errors",
+    "start_point",
+]
+
+#: The least part of the distance between the targets a measured reach covers to count as one
+#: movement (:func:`one_movement`).
+ONE_MOVEMENT_FRACTION = 0.8
 
 TRACE_START_S = 0.2  #: a trace starts this long after its round, the hand at rest first
 
@@ -38,6 +50,11 @@ class PlannedRound:
     tasks: tuple[tuple, tuple]  #: (left, right) as the core takes them
     duration_s: float
     movement_s: tuple[float, float]  #: when the movement is meant to happen, round time [s]
+
+    @property
+    def allowed_s(self) -> float:
+        """The time the round gives its movement, before the rest [s]."""
+        return self.duration_s - self.phase.rest_s
 
 
 def plan_rounds(
@@ -113,10 +130,32 @@ def reference(
     )
 
 
-def reach_errors(desired: DesiredIndicators, measured: Indicators) -> list[float]:
+def one_movement(measured: Indicators, distance_m: float | None) -> bool:
+    """Whether a measured reach is one movement between the targets: its measured window covers
+    at least :data:`ONE_MOVEMENT_FRACTION` of their distance (always, without a distance).
+
+    A weak arm on a handle too stiff for it moves in a stop-and-go crawl; the speed segmentation
+    then measures the piece around the highest speed peak, whose duration reads as much shorter
+    than desired (measured in silico: +3 s of duration error below k = 0.012 at the slowest
+    level, against -2.5 s just above it)."""
+    return distance_m is None or measured.path_length_m >= ONE_MOVEMENT_FRACTION * distance_m
+
+
+def reach_errors(
+    desired: DesiredIndicators, measured: Indicators, planned: PlannedRound | None = None
+) -> list[float]:
     """The errors of Eq 20, ``x = desired - measured``: peak speed [m/s], smoothness,
-    duration [s]."""
-    return [float(getattr(desired, key) - getattr(measured, key)) for key in INDICATOR_KEYS]
+    duration [s].
+
+    With the `planned` round, a reach broken into pieces (not :func:`one_movement`) is read as
+    one that took all the time the round allowed: its duration error is
+    ``desired - allowed_s``, not the error of the piece that was measured, which would tell a
+    learner the reach was too fast when it was too slow. Its peak speed and smoothness are the
+    piece's."""
+    errors = [float(getattr(desired, key) - getattr(measured, key)) for key in INDICATOR_KEYS]
+    if planned is not None and not one_movement(measured, planned.phase.distance_m):
+        errors[INDICATOR_KEYS.index("duration_s")] = float(desired.duration_s - planned.allowed_s)
+    return errors
 
 
 def _closed_length(path: NDArray[np.float64]) -> float:

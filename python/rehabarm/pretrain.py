@@ -14,15 +14,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rehabarm.desired import DesiredIndicators
-from rehabarm.indicators import Indicators
 from rehabarm.plan import PlannedRound
 from rehabarm.records import INDICATOR_KEYS, RoundRecord
 
-__all__ = ["ONE_MOVEMENT_FRACTION", "Groups", "one_movement", "stored_groups", "sweep_plan"]
-
-#: The least part of the distance between the targets a measured reach covers to count as one
-#: movement (:func:`one_movement`).
-ONE_MOVEMENT_FRACTION = 0.8
+__all__ = ["Groups", "stored_groups", "sweep_plan"]
 
 #: (level, side) -> [(k, [dP, dS, dD]), ...]
 Groups = dict[tuple[int, str], list[tuple[float, list[float]]]]
@@ -50,18 +45,6 @@ def stored_groups(
                     errors = [part.desired[key] - part.measured[key] for key in INDICATOR_KEYS]
                     out.setdefault((level, side), []).append((part.k, errors))
     return out
-
-
-def one_movement(measured: Indicators, distance_m: float | None) -> bool:
-    """Whether a measured reach is one movement between the targets: its measured window (onset
-    to offset) covers at least :data:`ONE_MOVEMENT_FRACTION` of their distance.
-
-    On a handle far too stiff the virtual subject's reach breaks into a stop-and-go crawl; the
-    segmentation then measures one piece of it, whose duration reads as much shorter than
-    desired (measured: +3 s of duration error below k = 0.012 at the slowest level, against
-    -2.5 s just above). Such rounds would teach the networks an error of the wrong sign, so the
-    sweep passes over them (and counts them)."""
-    return distance_m is None or measured.path_length_m >= ONE_MOVEMENT_FRACTION * distance_m
 
 
 def sweep_plan(

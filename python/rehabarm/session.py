@@ -39,8 +39,15 @@ from rehabarm.desired import DesiredIndicators
 from rehabarm.difficulty import DifficultyController
 from rehabarm.errors import CommandRefusedError, InputError, SessionError
 from rehabarm.indicators import measure
-from rehabarm.plan import PlannedRound, plan_rounds, reach_errors, reference, start_point
-from rehabarm.pretrain import Groups, one_movement, stored_groups, sweep_plan
+from rehabarm.plan import (
+    PlannedRound,
+    one_movement,
+    plan_rounds,
+    reach_errors,
+    reference,
+    start_point,
+)
+from rehabarm.pretrain import Groups, stored_groups, sweep_plan
 from rehabarm.protocol import Phase, Protocol
 from rehabarm.records import INDICATOR_KEYS, SAMPLE_SCHEMA, EventRecord, RoundRecord, SideRound
 from rehabarm.setup import Setup
@@ -561,7 +568,20 @@ class SessionRunner:
             desired = {key: float(getattr(want, key)) for key in INDICATOR_KEYS}
             lo, hi = m.start_s, m.end_s
             if phase.learner == "difficulty" and planned.level is not None:
-                errors = reach_errors(want, m)
+                errors = reach_errors(want, m, planned)
+                if not one_movement(m, phase.distance_m):
+                    assert phase.distance_m is not None
+                    self._event(
+                        result,
+                        EventRecord(
+                            result.simulated_s,
+                            len(result.rounds),
+                            "session",
+                            "BrokenReach",
+                            {"side": side, "measured_fraction": m.path_length_m / phase.distance_m,
+                             "duration_error_s": errors[2]},
+                        ),
+                    )  # fmt: skip
                 controller = controllers[planned.level, side]
                 decision = controller.update(
                     float(np.clip(k, *controller.settings.k_range)), errors
@@ -653,10 +673,8 @@ class SessionRunner:
                     except InputError:  # the hand did not move (a handle far too stiff)
                         still += 1
                         continue
-                    if not one_movement(m, planned.phase.distance_m):
-                        broken += 1
-                        continue
-                    errors = reach_errors(want, m)
+                    broken += not one_movement(m, planned.phase.distance_m)
+                    errors = reach_errors(want, m, planned)
                     data.setdefault((planned.level or 0, side), []).append((float(kk[j]), errors))
         finally:
             loop.close()

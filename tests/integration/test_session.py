@@ -109,9 +109,9 @@ def test_stored_round_trip(store_url: str, tmp_path: Path, subject: Subject, spa
         assert [e.cause for e in store.events(session)] == ["Pretrained"]
         values = dict(store.events(session)[0].values)
         start = values.pop("start_k")
-        # the sweep starts at k = 0.005, where reaches break into pieces (rehabarm.pretrain)
-        assert values == {"rounds": 40, "source": "in silico", "sides_without_movement": 0,
-                          "broken_reaches": 8}  # fmt: skip
+        # the sweep starts at k = 0.005, where reaches break into pieces (plan.one_movement)
+        assert values == {"rounds": 40, "source": "in silico", "sides_without_movement": 1,
+                          "broken_reaches": 11}  # fmt: skip
         # the networks chose each side's first level1 round, and it ran at their choice
         (first_level,) = [r for r in stored if r.phase == "level1"][:1]
         assert start == {f"0/{s}": pytest.approx(first_level.sides[s].k) for s in SIDES}
@@ -252,7 +252,8 @@ def test_the_impaired_side_gets_more_assistance_and_stays_in_its_workspace(
     k = {s: np.array([r.sides[s].k for r in result.rounds]) for s in SIDES}
     final = {s: result.rounds[-1].sides[s].decision["k_next"] for s in SIDES}
     assert final["right"] > 1.3 * final["left"], final
-    assert k["right"][-3:].mean() > 1.3 * k["left"][-3:].mean(), k
+    # from the first round on (the networks' start): measured 0.092 against 0.051
+    assert k["right"].mean() > 1.3 * k["left"].mean(), k
     for side in SIDES:  # both reached speeds near the desired one, by different k
         speeds = [r.sides[side].measured["peak_speed_m_s"] for r in result.rounds[-3:]]
         desired = result.rounds[-1].sides[side].desired["peak_speed_m_s"]
@@ -590,3 +591,43 @@ def test_cli_pretrains_from_a_stored_session(tmp_path: Path) -> None:
     )
     assert missing.returncode == 2
     assert "no session with id 99" in missing.stderr
+
+
+STIFF = """\
+name = "stiff"
+[difficulty]
+k0 = 0.003
+pretrain_rounds = 0
+[indicators]
+segmentation = "speed"
+[[phases]]
+name = "level"
+rounds = 2
+task = "reach"
+learner = "difficulty"
+duration_s = 4.5
+rest_s = 0.5
+"""
+
+
+def test_a_reach_broken_into_pieces_is_read_as_too_slow(
+    tmp_path: Path, subject: Subject, spaces: dict
+) -> None:
+    """At k = 0.003 the subject crawls stop-and-go; the speed segmentation measures one piece,
+    which can read as too fast. The controller is told each such reach took all the time
+    allowed, and a BrokenReach event says so."""
+    result = SessionRunner(
+        write_protocol(tmp_path, STIFF).protocol, subject, workspaces=spaces, seed=0
+    ).run()
+    broken = [e for e in result.events if e.cause == "BrokenReach"]
+    assert len(broken) >= 2, [e.cause for e in result.events]  # measured: 3 of the 4
+    pieces = []
+    for event in broken:
+        side = result.rounds[event.round].sides[event.values["side"]]
+        assert event.values["measured_fraction"] < 0.8
+        errors = side.decision["errors"]
+        assert errors["duration_s"] == pytest.approx(side.desired["duration_s"] - 1.5 * 4.5)
+        assert errors["duration_s"] == event.values["duration_error_s"]
+        assert side.decision["k_next"] > side.k  # more assistance, not less
+        pieces.append(side.measured["duration_s"] < side.desired["duration_s"])
+    assert any(pieces)  # one piece read shorter than desired: "too fast" without the reading

@@ -81,7 +81,7 @@ def minimum_jerk(duration_s: float, length_m: float, t_s: np.ndarray) -> np.ndar
 
 def test_a_reach_broken_into_pieces_is_not_one_movement() -> None:
     from rehabarm.indicators import IndicatorSettings, measure
-    from rehabarm.pretrain import ONE_MOVEMENT_FRACTION, one_movement
+    from rehabarm.plan import ONE_MOVEMENT_FRACTION, one_movement, reach_errors
 
     settings = IndicatorSettings(segmentation="speed", onset_fraction=0.05)
     t = np.arange(0, 6.0, 1e-3)
@@ -98,3 +98,14 @@ def test_a_reach_broken_into_pieces_is_not_one_movement() -> None:
     assert one_movement(piece, edge * 0.999)
     assert not one_movement(piece, edge * 1.001)
     assert one_movement(piece, None)  # a task without targets' distance (a trace) is whole
+
+    # the learner is told the broken reach took all the time allowed, not the piece's 1.3 s
+    spaces = build_workspaces(Subject(height_mm=1750), Setup(), samples=20_000, seed=0)
+    planned = plan_rounds(load_protocol("experiment2"), spaces)[0]  # level 1: 4.5 s
+    assert planned.allowed_s == pytest.approx(1.5 * 4.5)  # time_allowed's default
+    plain = reach_errors(SLOW, piece)
+    censored = reach_errors(SLOW, piece, planned)
+    assert plain[2] == pytest.approx(SLOW.duration_s - piece.duration_s)
+    assert censored[:2] == plain[:2]
+    assert censored[2] == pytest.approx(SLOW.duration_s - 1.5 * 4.5)
+    assert reach_errors(SLOW, whole, planned) == reach_errors(SLOW, whole)

@@ -7,9 +7,11 @@
 //!   duration unless that would need more than a comfortable effort: the subject then plans a
 //!   slower reach, of the duration whose peak force (`1.875 L / (D k_plan)`) is its comfortable
 //!   effort, `D = max(D_d, 1.875 L / (k_plan F_c))`; `k_plan` is the speed per newton the last
-//!   movement gave (its speed over its force while pushing along it). A task of a new pace
-//!   (a desired duration other than the last reach's) is first tried at that pace: the last
-//!   movement says what a different task cost, not this one. People moving a
+//!   reach of the same task gave (its speed over its force while pushing along it: the same
+//!   targets, in the same direction, at the same desired pace). A task not done before is
+//!   first tried as asked. What a movement costs is learnt for that movement and generalises
+//!   little to other directions (Shadmehr & Mussa-Ivaldi 1994; Gandolfo et al. 1996); the
+//!   subject remembers the last [`EFFORT_MEMORY`] tasks. People moving a
 //!   load choose their movement time by the effort it costs and keep the speed profile smooth
 //!   rather than saturating (Shadmehr et al. 2010; Berret & Jean 2016), so the force a subject
 //!   puts into a reach depends on the robot's admittance, not on the task's speed.
@@ -197,6 +199,33 @@ impl<T: Copy> StepMemo<T> {
 /// One remembered moment: time [s], position [m], velocity [m/s], force applied [N].
 type Moment = (f64, [f64; 2], [f64; 2], [f64; 2]);
 
+/// Reach tasks whose effort a subject remembers.
+pub const EFFORT_MEMORY: usize = 8;
+
+/// A reach task as the subject tells tasks apart: start, target [m] and desired duration [s].
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct ReachKey([f64; 5]);
+
+impl ReachKey {
+    fn of(task: &Task) -> Option<Self> {
+        match task {
+            Task::Reach {
+                from,
+                to,
+                duration_s,
+                ..
+            } => Some(ReachKey([from[0], from[1], to[0], to[1], *duration_s])),
+            _ => None,
+        }
+    }
+
+    /// The same task: targets within 1 mm, desired durations within 1 %.
+    fn same(&self, other: &ReachKey) -> bool {
+        let (a, b) = (self.0, other.0);
+        (0..4).all(|i| (a[i] - b[i]).abs() < 1e-3) && (a[4] / b[4] - 1.0).abs() < 0.01
+    }
+}
+
 /// One side of a virtual subject: its parameters, its task and its changing state.
 #[derive(Debug, Clone)]
 pub struct VirtualSubject {
@@ -215,9 +244,10 @@ pub struct VirtualSubject {
     reach_duration_s: f64,
     // what the last movement taught for planning: sums of speed and force while pushing along it
     felt: [f64; 2],
-    k_plan: f64,
-    // the desired duration of the last reach [s] (NaN before any)
-    last_desired_s: f64,
+    // the reach under way, and the speed per newton the last reaches of each task gave
+    reach: Option<ReachKey>,
+    memory: [(ReachKey, f64); EFFORT_MEMORY],
+    remembered: usize,
     // the noise's decay and gain and the tremor's rotation, per time step
     step_cache: Box<StepMemo<(f64, f64, [f64; 2])>>,
     tremor: [[f64; 2]; 2],
@@ -251,8 +281,9 @@ impl VirtualSubject {
             hold: None,
             reach_duration_s: f64::NAN,
             felt: [0.0; 2],
-            k_plan: params.admittance_prior,
-            last_desired_s: f64::NAN,
+            reach: None,
+            memory: [(ReachKey([f64::NAN; 5]), 0.0); EFFORT_MEMORY],
+            remembered: 0,
             step_cache: Box::new(StepMemo::new((0.0, 0.0, [1.0, 0.0]))),
             tremor: [
                 [tremor_phase[0].cos(), tremor_phase[0].sin()],
@@ -272,10 +303,11 @@ impl VirtualSubject {
     /// Give the subject a new task (between rounds: a trace path is copied here, not in a tick).
     pub fn set_task(&mut self, task: Task) {
         self.cumulative.clear();
-        if self.felt[1] > 0.0 {
-            self.k_plan = (self.felt[0] / self.felt[1]).clamp(1e-3, 1.0);
-            self.felt = [0.0; 2];
+        if let (Some(done), true) = (self.reach.take(), self.felt[1] > 0.0) {
+            let k = (self.felt[0] / self.felt[1]).clamp(1e-3, 1.0);
+            self.remember(done, k);
         }
+        self.felt = [0.0; 2];
         if let Task::Reach {
             from,
             to,
@@ -283,15 +315,16 @@ impl VirtualSubject {
             ..
         } = &task
         {
-            let length = ((to[0] - from[0]).powi(2) + (to[1] - from[1]).powi(2)).sqrt();
-            let effortful = 1.875 * length / (self.k_plan * self.params.effort_n);
-            let known = (duration_s / self.last_desired_s - 1.0).abs() < 0.01;
-            self.reach_duration_s = if known {
-                duration_s.max(effortful)
-            } else {
-                *duration_s // a new pace: tried as asked
+            let key = ReachKey::of(&task);
+            let known = key.and_then(|key| self.recall(&key));
+            self.reach_duration_s = match known {
+                Some(k_plan) => {
+                    let length = ((to[0] - from[0]).powi(2) + (to[1] - from[1]).powi(2)).sqrt();
+                    duration_s.max(1.875 * length / (k_plan * self.params.effort_n))
+                }
+                None => *duration_s, // a task not done before: tried as asked
             };
-            self.last_desired_s = *duration_s;
+            self.reach = key;
         }
         if let Task::Trace { path, .. } = &task {
             let mut total = 0.0;
@@ -303,6 +336,30 @@ impl VirtualSubject {
             }
         }
         self.task = task;
+    }
+
+    /// The speed per newton the last reach of this task gave, if the subject remembers it.
+    fn recall(&self, key: &ReachKey) -> Option<f64> {
+        self.memory[..self.remembered]
+            .iter()
+            .find(|(k, _)| k.same(key))
+            .map(|(_, v)| *v)
+    }
+
+    /// Remember `k` for the task `key`: in its slot, or in place of the oldest.
+    fn remember(&mut self, key: ReachKey, k: f64) {
+        let n = self.remembered;
+        let slot = match self.memory[..n].iter().position(|(m, _)| m.same(&key)) {
+            Some(i) => i,
+            None if n < EFFORT_MEMORY => {
+                self.remembered += 1;
+                n
+            }
+            None => EFFORT_MEMORY - 1,
+        };
+        // the newest first: shift the others down, then write it at the top
+        self.memory.copy_within(0..slot, 1);
+        self.memory[0] = (key, k);
     }
 
     /// Make room for paths of up to `points` points, so that later tasks never allocate.

@@ -178,9 +178,10 @@ fn a_stiff_handle_slows_the_reach_to_a_comfortable_effort() {
     let length =
         ((LEFT_END[0] - LEFT_START[0]).powi(2) + (LEFT_END[1] - LEFT_START[1]).powi(2)).sqrt();
     // k = 0.01: the task's 2 s would take a peak force of 1.875 L / (D k) = 21 N
-    let stiff = reaches(0.01, &[2.0; 3], p);
-    for (planned, samples) in &stiff[1..] {
-        // planned from what the last reach gave: about k per newton, so D = 1.875 L / (k F_c)
+    let stiff = reaches(0.01, &[2.0; 4], p);
+    for (planned, samples) in &stiff[2..] {
+        // planned from what the last reach this way gave: about k per newton, so
+        // D = 1.875 L / (k F_c) (the first reach each way is tried as asked)
         let expected = 1.875 * length / (0.01 * p.effort_n);
         assert!(
             (planned / expected - 1.0).abs() < 0.2,
@@ -201,21 +202,23 @@ fn a_stiff_handle_slows_the_reach_to_a_comfortable_effort() {
 }
 
 #[test]
-fn a_new_pace_is_first_tried_as_asked() {
-    // on a stiff handle (k = 0.02) a 6 s reach is within the comfortable effort (3.5 N); then 2 s is
-    // asked: the first 2 s reach is planned at 2 s (the last reach told what 6 s cost, not
-    // 2 s), the next from the effort the first one took, 1.875 L / (k F_c) = 5.3 s
+fn a_task_not_done_before_is_first_tried_as_asked() {
+    // on a stiff handle (k = 0.02) a 6 s reach is within the comfortable effort (3.5 N); then
+    // 2 s is asked. The first 2 s reach each way is planned at 2 s (what 6 s cost, or what the
+    // other direction cost, says nothing of this task); the next one out from the effort the
+    // first one out took, 1.875 L / (k F_c) = 5.3 s
     let p = SubjectParams::healthy();
     let length =
         ((LEFT_END[0] - LEFT_START[0]).powi(2) + (LEFT_END[1] - LEFT_START[1]).powi(2)).sqrt();
-    let runs = reaches(0.02, &[6.0, 6.0, 2.0, 2.0, 2.0], p);
+    let runs = reaches(0.02, &[6.0, 6.0, 2.0, 2.0, 2.0, 2.0], p);
     let planned: Vec<f64> = runs.iter().map(|(d, _)| *d).collect();
-    assert_eq!(planned[2], 2.0, "planned {planned:?}");
+    assert_eq!(planned[0], 6.0, "planned {planned:?}");
+    assert_eq!(&planned[2..4], &[2.0, 2.0], "planned {planned:?}");
     let effortful = 1.875 * length / (0.02 * p.effort_n);
-    for d in &planned[3..] {
+    for d in &planned[4..] {
         assert!(
             (d / effortful - 1.0).abs() < 0.2,
-            "planned {planned:?}, expected about {effortful} s after the first 2 s reach"
+            "planned {planned:?}, expected about {effortful} s once each way was tried"
         );
     }
 }
