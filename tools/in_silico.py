@@ -10,6 +10,7 @@ of them read from the rounds:
 - how many of the 18 paired t-tests give p < 0.05;
 - the mean hand force per level, of its last five rounds (both hands);
 - the duration error of each level's first round, and the duration RMSE without those rounds;
+- per level, the mean duration error, hand force and path of the reaches out and back;
 - the paper's pooled design: per hand, both subjects' rounds of a trial paired with the other
   trial's, 12 tests.
 
@@ -83,13 +84,25 @@ def describe(height_mm: float, seed: int, eta: dict, rounds: list[RoundRecord]) 
     print(
         f"{height_mm:.0f} mm, seed {seed}: eta "
         + ", ".join(f"{s} {e:.0f} in {n}" for s, (e, n) in eta.items())
-        + f"; k left {k['left']}, right {k['right']} (RMS log error vs Tables 1-2 "
+        + f"; k left {np.round(k['left'], 3).tolist()}, right {np.round(k['right'], 3).tolist()}"
+        " (RMS log error vs Tables 1-2 "
         f"{analysis.paper_k_error(k):.3f}); RMSE {rmse['peak_speed_mm_s']:.1f} mm/s, "
         f"{rmse['smoothness']:.3f}, {rmse['duration_s']:.2f} s; {low} of 18 t-tests p < 0.05; "
         f"converged force per level {np.round(converged, 2).tolist()} N; first-round duration "
         f"error per level {np.round(first, 2).tolist()} s (left); duration RMSE without the "
         f"first rounds {np.sqrt(np.mean(rest**2)):.2f} s"
     )
+    # the reaches out (even rounds of a level) and back (odd), both hands
+    for name, values in (
+        ("duration error [s]", lambda rs: duration_errors(rs).mean()),
+        ("mean hand force [N]", lambda rs: np.mean([force(r) for r in rs])),
+        ("measured path [mm]", lambda rs: np.mean(
+            [r.sides[s].measured["path_length_mm"] for r in rs for s in SIDES])),
+    ):  # fmt: skip
+        out = [values(rs[0::2]) for rs in by_level.values()]
+        back = [values(rs[1::2]) for rs in by_level.values()]
+        print(f"  {name} per level, out: {np.round(out, 2).tolist()}, back: "
+              f"{np.round(back, 2).tolist()}")  # fmt: skip
 
 
 def pooled(both: list[list[RoundRecord]]) -> None:

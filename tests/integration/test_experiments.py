@@ -77,10 +77,10 @@ def test_rmse_of_peak_speed_and_smoothness_within_twice_the_papers(sessions):
 
 #: subjects whose duration RMSE misses the bound at seed 0 (issue 7), with the figure
 DURATION_MISSES = {
-    1780.0: "issue 7, not met: RMSE of duration 0.28 s at seed 0, bound 0.24 s (1750 mm: 0.22 s); "
-    "each level's reaches are 0.13-0.24 s slower than desired on average, within x* (0.5 s), "
-    "where the least-assistance controller stops, and alternate with the reach's direction "
-    "(docs/guide/sessions.md)"
+    1780.0: "issue 7, not met: RMSE of duration 0.26 s at seed 0, bound 0.24 s (1750 mm: 0.20 s); "
+    "the reaches back (inner target to outer) are 0.17-0.36 s slower than desired, within x* "
+    "(0.5 s), where the least-assistance controller stops: the field resists them along the "
+    "path with about 0.18 N and helps the reaches out as much (docs/guide/sessions.md)"
 }
 
 
@@ -100,9 +100,9 @@ def test_rmse_of_duration_within_twice_the_papers(sessions, duration_miss):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 7, not met: 12 (1750 mm) and 8 (1780 mm) of 18 paired t-tests give p < 0.05; "
-    "the mean hand force rises 7-11 % from the slowest level to the fastest (2.41 to 2.68 N), "
-    "with a round-to-round spread that 10 pairs resolve (docs/guide/sessions.md)",
+    reason="issue 7, not met: 9 (1750 mm) and 8 (1780 mm) of 18 paired t-tests give p < 0.05; "
+    "the mean hand force is 2.43, 2.44, 2.49, 2.60 N per level (1750 mm): at the fastest level "
+    "the paths are 6 % longer, and 10 pairs resolve the step (docs/guide/sessions.md)",
 )
 def test_paired_ttests_of_force_between_trials_give_p_above_005(sessions):
     _, _, _, second = sessions
