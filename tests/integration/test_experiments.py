@@ -77,8 +77,8 @@ def test_rmse_of_peak_speed_and_smoothness_within_twice_the_papers(sessions):
 
 #: subjects whose duration RMSE misses the bound at seed 0 (issue 7), with the figure
 DURATION_MISSES = {
-    1780.0: "issue 7, not met: RMSE of duration 0.26 s at seed 0, bound 0.24 s (1750 mm: 0.20 s); "
-    "the reaches back (inner target to outer) are 0.17-0.36 s slower than desired, within x* "
+    1780.0: "issue 7, not met: RMSE of duration 0.29 s at seed 0, bound 0.24 s (1750 mm: 0.22 s); "
+    "the reaches back (inner target to outer) are 0.27-0.37 s slower than desired, within x* "
     "(0.5 s), where the least-assistance controller stops: the field resists them along the "
     "path with about 0.18 N and helps the reaches out as much (docs/guide/sessions.md)"
 }
@@ -100,8 +100,8 @@ def test_rmse_of_duration_within_twice_the_papers(sessions, duration_miss):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 7, not met: 9 (1750 mm) and 8 (1780 mm) of 18 paired t-tests give p < 0.05; "
-    "the mean hand force is 2.43, 2.44, 2.49, 2.60 N per level (1750 mm): at the fastest level "
+    reason="issue 7, not met: 12 (1750 mm) and 4 (1780 mm) of 18 paired t-tests give p < 0.05; "
+    "the mean hand force is 2.09, 2.13, 2.16, 2.27 N per level (1750 mm): at the fastest level "
     "the paths are 6 % longer, and 10 pairs resolve the step (docs/guide/sessions.md)",
 )
 def test_paired_ttests_of_force_between_trials_give_p_above_005(sessions):

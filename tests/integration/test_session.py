@@ -111,7 +111,7 @@ def test_stored_round_trip(store_url: str, tmp_path: Path, subject: Subject, spa
         start = values.pop("start_k")
         # the sweep starts at k = 0.005, where reaches break into pieces (plan.one_movement)
         assert values == {"rounds": 40, "source": "in silico", "sides_without_movement": 1,
-                          "broken_reaches": 11}  # fmt: skip
+                          "broken_reaches": 13}  # fmt: skip
         # the networks chose each side's first level1 round, and it ran at their choice
         (first_level,) = [r for r in stored if r.phase == "level1"][:1]
         assert start == {f"0/{s}": pytest.approx(first_level.sides[s].k) for s in SIDES}
@@ -252,7 +252,7 @@ def test_the_impaired_side_gets_more_assistance_and_stays_in_its_workspace(
     k = {s: np.array([r.sides[s].k for r in result.rounds]) for s in SIDES}
     final = {s: result.rounds[-1].sides[s].decision["k_next"] for s in SIDES}
     assert final["right"] > 1.3 * final["left"], final
-    # from the first round on (the networks' start): measured 0.092 against 0.051
+    # from the first round on (the networks' start): measured 0.112 against 0.067
     assert k["right"].mean() > 1.3 * k["left"].mean(), k
     for side in SIDES:  # both reached speeds near the desired one, by different k
         speeds = [r.sides[side].measured["peak_speed_m_s"] for r in result.rounds[-3:]]

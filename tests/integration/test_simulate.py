@@ -49,7 +49,7 @@ def test_reaches_go_between_the_paper_targets(spaces: dict) -> None:
 
 def test_an_impaired_subject_moves_slower(spaces: dict, tmp_path: Path) -> None:
     # k = 0.05: the 2.5 s reach takes a peak force of about 3.4 N, within the healthy
-    # comfortable effort (4 N) and beyond the impaired one (2 N at Fugl-Meyer 20)
+    # comfortable effort (3.5 N) and beyond the impaired one (1.8 N at Fugl-Meyer 20)
     speeds = []
     for score in (66.0, 20.0):
         r = simulate(

@@ -71,19 +71,19 @@ pub struct SubjectParams {
 }
 
 impl SubjectParams {
-    /// A healthy adult (the paper's subjects). The comfortable effort F_c = 4 N is fitted to
+    /// A healthy adult (the paper's subjects). The comfortable effort F_c = 3.5 N is fitted to
     /// the paper's learned k (Tables 1-2, `tools/calibrate_effort.py`): experiment 2 in silico
-    /// then learns 0.023-0.025, 0.029-0.031, 0.038-0.040 and 0.065-0.071 (m/s)/N for 94, 121,
-    /// 170 and 283 mm/s, against the paper's 0.016-0.025, 0.023-0.034, 0.049-0.061 and
-    /// 0.076-0.081. Hill's
-    /// F0 = 8 N, v_max = 3 m/s and a = 0.25 leave F_c within reach at every task speed.
+    /// (`rehabarm demo`) then learns 0.026-0.027, 0.031-0.032, 0.043-0.045 and 0.076-0.080
+    /// (m/s)/N for 94, 121, 170 and 283 mm/s, against the paper's 0.016-0.025, 0.023-0.034,
+    /// 0.049-0.061 and 0.076-0.081. Hill's F0 = 8 N, v_max = 3 m/s and a = 0.25 leave F_c
+    /// within reach at every task speed.
     pub fn healthy() -> Self {
         SubjectParams {
             stiffness_n_m: 300.0,
             admittance_prior: 0.05,
             passive_damping_ns_m: 10.0,
             delay_s: 0.1,
-            effort_n: 4.0,
+            effort_n: 3.5,
             max_force_n: 8.0,
             max_speed_m_s: 3.0,
             hill_a: 0.25,

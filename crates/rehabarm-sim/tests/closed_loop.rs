@@ -203,16 +203,16 @@ fn a_stiff_handle_slows_the_reach_to_a_comfortable_effort() {
 
 #[test]
 fn a_task_not_done_before_is_first_tried_as_asked() {
-    // on a stiff handle (k = 0.02) a 6 s reach is within the comfortable effort (3.5 N); then
-    // 2 s is asked. The first 2 s reach each way is planned at 2 s (what 6 s cost, or what the
+    // on a stiff handle (k = 0.02) a 7 s reach is within the comfortable effort (3.0 N); then
+    // 2 s is asked. The first 2 s reach each way is planned at 2 s (what 7 s cost, or what the
     // other direction cost, says nothing of this task); the next one out from the effort the
     // first one out took, 1.875 L / (k F_c) = 5.3 s
     let p = SubjectParams::healthy();
     let length =
         ((LEFT_END[0] - LEFT_START[0]).powi(2) + (LEFT_END[1] - LEFT_START[1]).powi(2)).sqrt();
-    let runs = reaches(0.02, &[6.0, 6.0, 2.0, 2.0, 2.0, 2.0], p);
+    let runs = reaches(0.02, &[7.0, 7.0, 2.0, 2.0, 2.0, 2.0], p);
     let planned: Vec<f64> = runs.iter().map(|(d, _)| *d).collect();
-    assert_eq!(planned[0], 6.0, "planned {planned:?}");
+    assert_eq!(&planned[..2], &[7.0, 7.0], "planned {planned:?}");
     assert_eq!(&planned[2..4], &[2.0, 2.0], "planned {planned:?}");
     let effortful = 1.875 * length / (0.02 * p.effort_n);
     for d in &planned[4..] {
