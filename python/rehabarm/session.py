@@ -366,6 +366,12 @@ class SessionRunner:
         if self.store is not None and result.session_id is not None:
             self.store.add_event(result.session_id, event)
 
+    def _round_event(self, result: SessionResult, cause: str, values: dict[str, Any]) -> None:
+        """A session event about the round being measured (the next to be stored)."""
+        self._event(
+            result, EventRecord(result.simulated_s, len(result.rounds), "session", cause, values)
+        )
+
     def _want(self, phase: Phase) -> DesiredIndicators:
         """A reach phase's desired indicators (Eq 15-19) as its rounds are measured
         (:func:`rehabarm.plan.reference`)."""
@@ -542,16 +548,7 @@ class SessionRunner:
             try:
                 m = measure(t, p, self.protocol.indicators)
             except InputError as exc:  # the hand did not move: nothing to learn from
-                self._event(
-                    result,
-                    EventRecord(
-                        result.simulated_s,
-                        len(result.rounds),
-                        "session",
-                        "NoMovement",
-                        {"side": side, "why": str(exc)},
-                    ),
-                )
+                self._round_event(result, "NoMovement", {"side": side, "why": str(exc)})
                 return SideRound(
                     k=k,
                     eta_per_m2=eta,
@@ -571,17 +568,9 @@ class SessionRunner:
                 errors = reach_errors(want, m, planned)
                 if not one_movement(m, phase.distance_m):
                     assert phase.distance_m is not None
-                    self._event(
-                        result,
-                        EventRecord(
-                            result.simulated_s,
-                            len(result.rounds),
-                            "session",
-                            "BrokenReach",
-                            {"side": side, "measured_fraction": m.path_length_m / phase.distance_m,
-                             "duration_error_s": errors[2]},
-                        ),
-                    )  # fmt: skip
+                    self._round_event(result, "BrokenReach", {
+                        "side": side, "measured_fraction": m.path_length_m / phase.distance_m,
+                        "duration_error_s": errors[2]})  # fmt: skip
                 controller = controllers[planned.level, side]
                 decision = controller.update(
                     float(np.clip(k, *controller.settings.k_range)), errors
