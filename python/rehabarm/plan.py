@@ -27,6 +27,7 @@ __all__ = [
     "ONE_MOVEMENT_FRACTION",
     "TRACE_START_S",
     "PlannedRound",
+    "errors_of",
     "one_movement",
     "plan_rounds",
     "reach_errors",
@@ -138,22 +139,38 @@ def one_movement(measured: Indicators, distance_m: float | None) -> bool:
     then measures the piece around the highest speed peak, whose duration reads as much shorter
     than desired (measured in silico: +3 s of duration error below k = 0.012 at the slowest
     level, against -2.5 s just above it)."""
-    return distance_m is None or measured.path_length_m >= ONE_MOVEMENT_FRACTION * distance_m
+    return _whole(measured.path_length_m, distance_m)
+
+
+def _whole(path_length_m: float, distance_m: float | None) -> bool:
+    return distance_m is None or path_length_m >= ONE_MOVEMENT_FRACTION * distance_m
 
 
 def reach_errors(
     desired: DesiredIndicators, measured: Indicators, planned: PlannedRound | None = None
 ) -> list[float]:
     """The errors of Eq 20, ``x = desired - measured``: peak speed [m/s], smoothness,
-    duration [s].
+    duration [s] (:func:`errors_of`)."""
+    values = {key: getattr(measured, key) for key in INDICATOR_KEYS}
+    return errors_of(desired, values, measured.path_length_m, planned)
 
-    With the `planned` round, a reach broken into pieces (not :func:`one_movement`) is read as
+
+def errors_of(
+    desired: DesiredIndicators,
+    measured: Mapping[str, float],
+    path_length_m: float,
+    planned: PlannedRound | None = None,
+) -> list[float]:
+    """The errors of Eq 20 from measured values (SI, by :data:`INDICATOR_KEYS`) and the length
+    of the measured window [m].
+
+    With the `planned` round, a reach broken into pieces (see :func:`one_movement`) is read as
     one that took all the time the round allowed: its duration error is
     ``desired - allowed_s``, not the error of the piece that was measured, which would tell a
     learner the reach was too fast when it was too slow. Its peak speed and smoothness are the
     piece's."""
-    errors = [float(getattr(desired, key) - getattr(measured, key)) for key in INDICATOR_KEYS]
-    if planned is not None and not one_movement(measured, planned.phase.distance_m):
+    errors = [float(getattr(desired, key) - measured[key]) for key in INDICATOR_KEYS]
+    if planned is not None and not _whole(path_length_m, planned.phase.distance_m):
         errors[INDICATOR_KEYS.index("duration_s")] = float(desired.duration_s - planned.allowed_s)
     return errors
 

@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rehabarm.desired import DesiredIndicators
-from rehabarm.plan import PlannedRound
+from rehabarm.plan import PlannedRound, errors_of
 from rehabarm.records import INDICATOR_KEYS, RoundRecord
 
 __all__ = ["Groups", "stored_groups", "sweep_plan"]
@@ -27,10 +27,13 @@ def stored_groups(
     history: Iterable[RoundRecord],
     wants: Mapping[int, DesiredIndicators],
     k_range: tuple[float, float],
+    plans: Mapping[int, PlannedRound] | None = None,
 ) -> Groups:
     """Earlier rounds grouped by the level whose desired indicators (`wants`, as measured) they
-    had. Faulted rounds, rounds without indicators, other levels' rounds and k outside
-    `k_range` are passed over."""
+    had, with their errors (:func:`rehabarm.plan.errors_of`; with a level's planned round in
+    `plans`, a broken reach reads as one that took all the time allowed). Faulted rounds,
+    rounds without indicators, other levels' rounds and k outside `k_range` are passed
+    over."""
     lo, hi = k_range
     out: Groups = {}
     for r in history:
@@ -42,7 +45,10 @@ def stored_groups(
                     np.isclose(part.desired[key], getattr(want, key), rtol=1e-9, atol=0.0)
                     for key in INDICATOR_KEYS
                 ):
-                    errors = [part.desired[key] - part.measured[key] for key in INDICATOR_KEYS]
+                    # a record without its measured path cannot be told broken: as measured
+                    path_m = part.measured.get("path_length_mm", np.inf) * 1e-3
+                    plan = None if plans is None else plans.get(level)
+                    errors = errors_of(want, part.measured, path_m, plan)
                     out.setdefault((level, side), []).append((part.k, errors))
     return out
 

@@ -609,10 +609,17 @@ class SessionRunner:
         """Earlier rounds to the controllers of the levels they belong to
         (:func:`rehabarm.pretrain.stored_groups`)."""
         wants = {i: self._want(phase) for i, phase in enumerate(self.protocol.difficulty_levels())}
-        data = stored_groups(self.history, wants, self.protocol.difficulty.controller.k_range)
+        plans = {r.level or 0: r for r in reversed(self._level_plans())}  # each level's first
+        k_range = self.protocol.difficulty.controller.k_range
+        data = stored_groups(self.history, wants, k_range, plans)
         groups = {f"{level}/{side}": len(v) for (level, side), v in sorted(data.items())}
         self._pretrained(controllers, data, result, rounds=len(self.history), source="stored",
                          groups=groups)  # fmt: skip
+
+    def _level_plans(self) -> list[PlannedRound]:
+        """The rounds of the protocol's difficulty levels alone, planned."""
+        levels = self.protocol.difficulty_levels()
+        return plan_rounds(self.protocol.model_copy(update={"phases": levels}), self.workspaces, 0)
 
     def _pretrained(
         self, controllers: Mapping, data: Groups, result: SessionResult, **values: Any
@@ -633,9 +640,8 @@ class SessionRunner:
     ) -> None:
         """The in-silico sweep (:func:`rehabarm.pretrain.sweep_plan`), measured like any round
         and given to the controllers (not stored)."""
-        levels = self.protocol.difficulty_levels()
         n = self.protocol.difficulty.pretrain_rounds
-        plans = plan_rounds(self.protocol.model_copy(update={"phases": levels}), self.workspaces, 0)
+        plans = self._level_plans()
         sweep, ks = sweep_plan(
             plans, n, self.protocol.difficulty.controller.k_range, self.seed + 7919
         )

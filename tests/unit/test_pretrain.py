@@ -109,3 +109,19 @@ def test_a_reach_broken_into_pieces_is_not_one_movement() -> None:
     assert censored[:2] == plain[:2]
     assert censored[2] == pytest.approx(SLOW.duration_s - 1.5 * 4.5)
     assert reach_errors(SLOW, whole, planned) == reach_errors(SLOW, whole)
+
+
+def test_a_stored_broken_reach_reads_as_too_slow() -> None:
+    spaces = build_workspaces(Subject(height_mm=1750), Setup(), samples=20_000, seed=0)
+    planned = plan_rounds(load_protocol("experiment2"), spaces)[0]  # level 1: 4.5 s, 0.2267 m
+    piece = side(SLOW, 0.02, (0.08, 0.5, 1.3))
+    whole = side(SLOW, 0.03, (0.09, 0.5, 3.9))
+    piece.measured["path_length_mm"] = 100.0
+    whole.measured["path_length_mm"] = 220.0
+    history = [round_of(0, piece, whole)]
+    plain = stored_groups(history, {0: SLOW}, (0.0, 0.12))
+    read = stored_groups(history, {0: SLOW}, (0.0, 0.12), {0: planned})
+    assert plain[0, "left"][0][1][2] == pytest.approx(SLOW.duration_s - 1.3)
+    assert read[0, "left"][0][1][2] == pytest.approx(SLOW.duration_s - 1.5 * 4.5)
+    assert read[0, "left"][0][1][:2] == plain[0, "left"][0][1][:2]
+    assert read[0, "right"] == plain[0, "right"]  # whole: as measured
