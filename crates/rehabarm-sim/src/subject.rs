@@ -242,7 +242,7 @@ pub struct VirtualSubject {
     applied: [f64; 2],
     hold: Option<[f64; 2]>,
     reach_duration_s: f64,
-    // what the last movement taught for planning: sums of speed and force while pushing along it
+    // what this movement teaches for planning: sums of speed and force while pushing along it
     felt: [f64; 2],
     // the reach under way, and the speed per newton the last reaches of each task gave
     reach: Option<ReachKey>,

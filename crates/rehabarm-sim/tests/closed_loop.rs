@@ -224,6 +224,21 @@ fn a_task_not_done_before_is_first_tried_as_asked() {
 }
 
 #[test]
+fn the_effort_of_the_last_eight_tasks_is_remembered() {
+    // ten tasks (out and back at ten paces), then the first again and the last again: the
+    // first is forgotten (tried as asked), the last remembered (planned from its effort)
+    let p = SubjectParams::healthy();
+    let mut durations: Vec<f64> = (0..10).map(|i| 2.0 + 0.1 * i as f64).collect();
+    durations.extend([2.0, 2.9]);
+    let planned: Vec<f64> = reaches(0.02, &durations, p)
+        .iter()
+        .map(|(d, _)| *d)
+        .collect();
+    assert_eq!(planned[10], 2.0, "planned {planned:?}");
+    assert!(planned[11] > 4.0, "planned {planned:?}");
+}
+
+#[test]
 fn the_arms_damping_does_not_brake_the_planned_movement() {
     // a fast reach on a compliant handle reaches the planned peak speed (1.875 L / D), which
     // a passive damping acting on the whole velocity (10 N s/m, 2.8 N at 0.28 m/s) would not
