@@ -59,7 +59,12 @@ def _subject_summary(
         "workspace": _workspace_summary(spaces),
         "eta_final": first["eta_final"],
         "eta_rounds": first["eta_rounds"],
-        "k_per_level": second["k_per_level"],
+        # the levels are points of the controller's grid (np.linspace): 12 digits print them
+        # as chosen (0.026, not 0.026000000000000002), far below any difference that matters
+        "k_per_level": {
+            side: [round(k, 12) for k in ks] for side, ks in (second["k_per_level"] or {}).items()
+        }
+        or None,
         "rmse": second["rmse"],
         "ttest_p": second["ttest_p"],
         "sessions": [first["session"], second["session"]],

@@ -114,6 +114,8 @@ def test_demo_runs_both_experiments_stored_and_reported(tmp_path: Path) -> None:
     for s in summary["subjects"]:  # the keys the issue names
         assert set(s["eta_final"]) == set(s["eta_rounds"]) == {"left", "right"}
         assert all(len(s["k_per_level"][side]) == 4 for side in ("left", "right"))
+        # grid levels as chosen, 0.026 rather than 0.026000000000000002
+        assert all(len(repr(k)) <= 14 for ks in s["k_per_level"].values() for k in ks)
         assert set(s["rmse"]) == {"peak_speed_mm_s", "smoothness", "duration_s"}
         assert all(0.0 <= p <= 1.0 for p in s["ttest_p"])
         assert all(w["targets_inside"] for w in s["workspace"].values())
