@@ -131,18 +131,15 @@ def reference(
     )
 
 
-def one_movement(measured: Indicators, distance_m: float | None) -> bool:
-    """Whether a measured reach is one movement between the targets: its measured window covers
-    at least :data:`ONE_MOVEMENT_FRACTION` of their distance (always, without a distance).
+def one_movement(path_length_m: float, distance_m: float | None) -> bool:
+    """Whether a measured reach is one movement between the targets: its measured window's path
+    (``Indicators.path_length_m``) covers at least :data:`ONE_MOVEMENT_FRACTION` of their
+    distance (always, without a distance).
 
     A weak arm on a handle too stiff for it moves in a stop-and-go crawl; the speed segmentation
     then measures the piece around the highest speed peak, whose duration reads as much shorter
     than desired (measured in silico: +3 s of duration error below k = 0.012 at the slowest
     level, against -2.5 s just above it)."""
-    return _whole(measured.path_length_m, distance_m)
-
-
-def _whole(path_length_m: float, distance_m: float | None) -> bool:
     return distance_m is None or path_length_m >= ONE_MOVEMENT_FRACTION * distance_m
 
 
@@ -170,7 +167,7 @@ def errors_of(
     learner the reach was too fast when it was too slow. Its peak speed and smoothness are the
     piece's."""
     errors = [float(getattr(desired, key) - measured[key]) for key in INDICATOR_KEYS]
-    if planned is not None and not _whole(path_length_m, planned.phase.distance_m):
+    if planned is not None and not one_movement(path_length_m, planned.phase.distance_m):
         errors[INDICATOR_KEYS.index("duration_s")] = float(desired.duration_s - planned.allowed_s)
     return errors
 

@@ -566,7 +566,7 @@ class SessionRunner:
             lo, hi = m.start_s, m.end_s
             if phase.learner == "difficulty" and planned.level is not None:
                 errors = reach_errors(want, m, planned)
-                if not one_movement(m, phase.distance_m):
+                if not one_movement(m.path_length_m, phase.distance_m):
                     assert phase.distance_m is not None
                     self._round_event(result, "BrokenReach", {
                         "side": side, "measured_fraction": m.path_length_m / phase.distance_m,
@@ -668,7 +668,7 @@ class SessionRunner:
                     except InputError:  # the hand did not move (a handle far too stiff)
                         still += 1
                         continue
-                    broken += not one_movement(m, planned.phase.distance_m)
+                    broken += not one_movement(m.path_length_m, planned.phase.distance_m)
                     errors = reach_errors(want, m, planned)
                     data.setdefault((planned.level or 0, side), []).append((float(kk[j]), errors))
         finally:

@@ -86,18 +86,18 @@ def test_a_reach_broken_into_pieces_is_not_one_movement() -> None:
     settings = IndicatorSettings(segmentation="speed", onset_fraction=0.05)
     t = np.arange(0, 6.0, 1e-3)
     whole = measure(t, minimum_jerk(4.5, 0.2267, t), settings)
-    assert one_movement(whole, 0.2267)
+    assert one_movement(whole.path_length_m, 0.2267)
     # two reaches of half the distance with a pause: the segmentation measures one piece
     first = minimum_jerk(1.5, 0.2267 / 2, t)
     second = minimum_jerk(1.5, 0.2267 / 2, t - 3.0)
     broken = first + second - np.array([-0.4, 0.2])
     piece = measure(t, broken, settings)
     assert piece.path_length_m == pytest.approx(0.2267 / 2, rel=0.05)
-    assert not one_movement(piece, 0.2267)
+    assert not one_movement(piece.path_length_m, 0.2267)
     edge = piece.path_length_m / ONE_MOVEMENT_FRACTION  # the longest distance it still covers
-    assert one_movement(piece, edge * 0.999)
-    assert not one_movement(piece, edge * 1.001)
-    assert one_movement(piece, None)  # a task without targets' distance (a trace) is whole
+    assert one_movement(piece.path_length_m, edge * 0.999)
+    assert not one_movement(piece.path_length_m, edge * 1.001)
+    assert one_movement(piece.path_length_m, None)  # no targets' distance (a trace): whole
 
     # the learner is told the broken reach took all the time allowed, not the piece's 1.3 s
     spaces = build_workspaces(Subject(height_mm=1750), Setup(), samples=20_000, seed=0)

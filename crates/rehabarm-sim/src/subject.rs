@@ -207,18 +207,6 @@ pub const EFFORT_MEMORY: usize = 8;
 struct ReachKey([f64; 5]);
 
 impl ReachKey {
-    fn of(task: &Task) -> Option<Self> {
-        match task {
-            Task::Reach {
-                from,
-                to,
-                duration_s,
-                ..
-            } => Some(ReachKey([from[0], from[1], to[0], to[1], *duration_s])),
-            _ => None,
-        }
-    }
-
     /// The same task: targets within 1 mm, desired durations within 1 %.
     fn same(&self, other: &ReachKey) -> bool {
         let (a, b) = (self.0, other.0);
@@ -315,16 +303,15 @@ impl VirtualSubject {
             ..
         } = &task
         {
-            let key = ReachKey::of(&task);
-            let known = key.and_then(|key| self.recall(&key));
-            self.reach_duration_s = match known {
+            let key = ReachKey([from[0], from[1], to[0], to[1], *duration_s]);
+            self.reach_duration_s = match self.recall(&key) {
                 Some(k_plan) => {
                     let length = ((to[0] - from[0]).powi(2) + (to[1] - from[1]).powi(2)).sqrt();
                     duration_s.max(1.875 * length / (k_plan * self.params.effort_n))
                 }
                 None => *duration_s, // a task not done before: tried as asked
             };
-            self.reach = key;
+            self.reach = Some(key);
         }
         if let Task::Trace { path, .. } = &task {
             let mut total = 0.0;

@@ -162,6 +162,11 @@ fn reaches(k: f64, durations: &[f64], params: SubjectParams) -> Vec<(f64, Vec<Ti
     out
 }
 
+/// The distance between the left handle's targets [m].
+fn reach_length() -> f64 {
+    ((LEFT_END[0] - LEFT_START[0]).powi(2) + (LEFT_END[1] - LEFT_START[1]).powi(2)).sqrt()
+}
+
 fn peak_force(samples: &[TickSample]) -> f64 {
     samples
         .iter()
@@ -175,8 +180,7 @@ fn peak_force(samples: &[TickSample]) -> f64 {
 #[test]
 fn a_stiff_handle_slows_the_reach_to_a_comfortable_effort() {
     let p = SubjectParams::healthy();
-    let length =
-        ((LEFT_END[0] - LEFT_START[0]).powi(2) + (LEFT_END[1] - LEFT_START[1]).powi(2)).sqrt();
+    let length = reach_length();
     // k = 0.01: the task's 2 s would take a peak force of 1.875 L / (D k) = 21 N
     let stiff = reaches(0.01, &[2.0; 4], p);
     for (planned, samples) in &stiff[2..] {
@@ -206,10 +210,9 @@ fn a_task_not_done_before_is_first_tried_as_asked() {
     // on a stiff handle (k = 0.02) a 7 s reach is within the comfortable effort (3.0 N); then
     // 2 s is asked. The first 2 s reach each way is planned at 2 s (what 7 s cost, or what the
     // other direction cost, says nothing of this task); the next one out from the effort the
-    // first one out took, 1.875 L / (k F_c) = 5.3 s
+    // first one out took, 1.875 L / (k F_c) = 6.1 s
     let p = SubjectParams::healthy();
-    let length =
-        ((LEFT_END[0] - LEFT_START[0]).powi(2) + (LEFT_END[1] - LEFT_START[1]).powi(2)).sqrt();
+    let length = reach_length();
     let runs = reaches(0.02, &[7.0, 7.0, 2.0, 2.0, 2.0, 2.0], p);
     let planned: Vec<f64> = runs.iter().map(|(d, _)| *d).collect();
     assert_eq!(&planned[..2], &[7.0, 7.0], "planned {planned:?}");
@@ -242,8 +245,7 @@ fn the_effort_of_the_last_eight_tasks_is_remembered() {
 fn the_arms_damping_does_not_brake_the_planned_movement() {
     // a fast reach on a compliant handle reaches the planned peak speed (1.875 L / D), which
     // a passive damping acting on the whole velocity (10 N s/m, 2.8 N at 0.28 m/s) would not
-    let length =
-        ((LEFT_END[0] - LEFT_START[0]).powi(2) + (LEFT_END[1] - LEFT_START[1]).powi(2)).sqrt();
+    let length = reach_length();
     let runs = reaches(0.1, &[1.5; 3], SubjectParams::healthy());
     let (planned, samples) = &runs[2];
     let peak = peak_speed(samples, 0);
