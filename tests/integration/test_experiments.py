@@ -75,34 +75,16 @@ def test_rmse_of_peak_speed_and_smoothness_within_twice_the_papers(sessions):
         assert rmse[key] <= RMSE_BOUND[key], (key, rmse[key])
 
 
-#: subjects whose duration RMSE misses the bound at seed 0 (issue 7), with the figure
-DURATION_MISSES = {
-    1780.0: "issue 7, not met: RMSE of duration 0.29 s at seed 0, bound 0.24 s (1750 mm: 0.22 s); "
-    "the reaches back (inner target to outer) are 0.27-0.37 s slower than desired, within x* "
-    "(0.5 s), where the least-assistance controller stops: the field resists them along the "
-    "path with about 0.18 N and helps the reaches out as much (docs/guide/sessions.md)"
-}
-
-
-@pytest.fixture
-def duration_miss(request, sessions):
-    """A strict xfail for a subject in DURATION_MISSES: the suite fails once it passes."""
-    subject, *_ = sessions
-    if subject.height_mm in DURATION_MISSES:
-        reason = DURATION_MISSES[subject.height_mm]
-        request.node.add_marker(pytest.mark.xfail(strict=True, reason=reason))
-
-
-def test_rmse_of_duration_within_twice_the_papers(sessions, duration_miss):
+def test_rmse_of_duration_within_twice_the_papers(sessions):
     rmse = rmse_of(sessions)
     assert rmse["duration_s"] <= RMSE_BOUND["duration_s"], rmse["duration_s"]
 
 
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 7, not met: 12 (1750 mm) and 4 (1780 mm) of 18 paired t-tests give p < 0.05; "
-    "the mean hand force is 2.09, 2.13, 2.16, 2.27 N per level (1750 mm): at the fastest level "
-    "the paths are 6 % longer, and 10 pairs resolve the step (docs/guide/sessions.md)",
+    reason="issue 7, not met: 17 (1750 mm) and 15 (1780 mm) of 18 paired t-tests give p < 0.05; "
+    "the mean hand force grows with the task's speed, 2.18, 2.21, 2.27, 2.44 N per level (1750 "
+    "mm), by more than ten pairs of rounds hide (docs/guide/sessions.md)",
 )
 def test_paired_ttests_of_force_between_trials_give_p_above_005(sessions):
     _, _, _, second = sessions
