@@ -8,11 +8,15 @@ of them read from the rounds:
 - k per level and side, and its RMS log error against Tables 1-2;
 - the RMSE of the 40 rounds of experiment 2;
 - how many of the 18 paired t-tests give p < 0.05;
-- the mean hand force per level, of its last five rounds (both hands);
+- the mean hand force per level, of its last five rounds (both hands), and the standard
+  deviation of its rounds 3-10 (after the first reach of each of its two tasks);
 - the duration error of each level's first round, and the duration RMSE without those rounds;
 - per level, the mean duration error, hand force and path of the reaches out and back;
 - the paper's pooled design: per hand, both subjects' rounds of a trial paired with the other
-  trial's, 12 tests.
+  trial's, 12 tests;
+- once, the paper's own figures: the mean hand force its k implies per level on a velocity
+  admittance (``L / (D_d k)``: its durations are met, RMSE 0.02 / 0.12 s), and the spread of
+  single rounds ten pairs would need to hide the largest difference at p > 0.05.
 
     .venv/bin/python tools/in_silico.py [--seeds 0,1,2,3,4] [--trace-inset-mm -8]
 
@@ -79,6 +83,7 @@ def describe(height_mm: float, seed: int, eta: dict, rounds: list[RoundRecord]) 
     rmse = analysis.rmse([r for r in rounds if r.level is not None])
     low = sum(1 for t in analysis.force_ttests(rounds) if not t.p > 0.05)
     converged = [np.mean([force(r) for r in rs[5:]]) for rs in by_level.values()]
+    spread = [np.std([force(r) for r in rs[2:]], ddof=1) for rs in by_level.values()]
     first = [duration_errors(rs[:1])[0, 0] for rs in by_level.values()]
     rest = np.vstack([duration_errors(rs[1:]) for rs in by_level.values()])
     print(
@@ -88,7 +93,8 @@ def describe(height_mm: float, seed: int, eta: dict, rounds: list[RoundRecord]) 
         " (RMS log error vs Tables 1-2 "
         f"{analysis.paper_k_error(k):.3f}); RMSE {rmse['peak_speed_mm_s']:.1f} mm/s, "
         f"{rmse['smoothness']:.3f}, {rmse['duration_s']:.2f} s; {low} of 18 t-tests p < 0.05; "
-        f"converged force per level {np.round(converged, 2).tolist()} N; first-round duration "
+        f"converged force per level {np.round(converged, 2).tolist()} N (SD of rounds 3-10 "
+        f"{np.round(spread, 3).tolist()} N); first-round duration "
         f"error per level {np.round(first, 2).tolist()} s (left); duration RMSE without the "
         f"first rounds {np.sqrt(np.mean(rest**2)):.2f} s"
     )
@@ -117,6 +123,27 @@ def pooled(both: list[list[RoundRecord]]) -> None:
         print(f"  pooled, {side}: p = {', '.join(f'{p:.3f}' for p in ps)}")
 
 
+def paper_forces() -> None:
+    """Tables 1-2 read on a velocity admittance: the mean force along the path is the mean
+    speed over k, ``L / (D_d k)``, with the paper's durations met."""
+    protocol = read_protocol("experiment2").protocol
+    levels = [protocol.desired(ph) for ph in protocol.difficulty_levels()]
+    durations = np.array([d.duration_s for d in levels])
+    length = levels[0].peak_speed_m_s * levels[0].duration_s / 1.875  # Eq 16: 226.72 mm
+    t_crit = stats.t.ppf(0.975, 9)  # ten pairs, two-sided 5 %
+    for i, k in enumerate(analysis.PAPER_K_PER_LEVEL):  # (level, side)
+        force = length / (durations[:, None] * k)
+        gap = force.max(axis=0) - force.min(axis=0)
+        # a paired difference of two independent rounds spreads sqrt(2) times a round's
+        spread = gap * np.sqrt(10) / t_crit / np.sqrt(2)
+        print(
+            f"paper, subject {i + 1}: mean force per level left {np.round(force[:, 0], 2).tolist()}"
+            f", right {np.round(force[:, 1], 2).tolist()} N; p > 0.05 needs a round-to-round "
+            f"spread above {np.round(spread, 2).tolist()} N "
+            f"({np.round(spread / force.mean(axis=0) * 100).tolist()} % of the mean)"
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", default="0")
@@ -133,6 +160,7 @@ def main() -> None:
                 describe(h, s, eta, rounds)
                 both.append(rounds)
         pooled(both)
+    paper_forces()
 
 
 if __name__ == "__main__":
