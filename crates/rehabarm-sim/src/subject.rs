@@ -73,8 +73,8 @@ pub struct SubjectParams {
 impl SubjectParams {
     /// A healthy adult (the paper's subjects). The comfortable effort F_c = 3.5 N is fitted to
     /// the paper's learned k (Tables 1-2, `tools/calibrate_effort.py`): experiment 2 in silico
-    /// (`rehabarm demo`) then learns 0.026-0.027, 0.031-0.032, 0.043-0.045 and 0.076-0.080
-    /// (m/s)/N for 94, 121, 170 and 283 mm/s, against the paper's 0.016-0.025, 0.023-0.034,
+    /// (`rehabarm demo`) then learns 0.025, 0.030-0.031, 0.041 and 0.069-0.070 (m/s)/N for
+    /// 94, 121, 170 and 283 mm/s, against the paper's 0.016-0.025, 0.023-0.034,
     /// 0.049-0.061 and 0.076-0.081. Hill's F0 = 8 N, v_max = 3 m/s and a = 0.25 leave F_c
     /// within reach at every task speed.
     pub fn healthy() -> Self {
