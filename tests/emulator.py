@@ -19,11 +19,17 @@ def free_udp_port() -> int:
 
 
 def port_taken(port: int) -> bool:
-    """Whether something is bound to UDP `port` on 127.0.0.1."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+    """Whether a socket is bound to UDP `port`, read from the kernel's table (Linux).
+
+    Not by binding the port: a probe that binds it could take it at the moment the emulator
+    binds, which then fails with "Address already in use" (seen once in a full run)."""
+    for table in ("/proc/net/udp", "/proc/net/udp6"):
         try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
+            lines = Path(table).read_text().splitlines()[1:]
+        except FileNotFoundError:
+            continue
+        # "sl local_address ...": local_address is ADDR:PORT, the port in hex
+        if any(int(line.split()[1].rsplit(":", 1)[1], 16) == port for line in lines):
             return True
     return False
 
@@ -46,8 +52,9 @@ def start_emulator(duration_s: float) -> tuple[subprocess.Popen[str], int, str]:
             assert proc.poll() is None, "the emulator ended before it listened"
             assert time.monotonic() < deadline, "the emulator never listened"
             time.sleep(0.005)
-    except BaseException:
+    except BaseException as exc:
         proc.kill()
-        proc.communicate(timeout=10)
+        _, err = proc.communicate(timeout=10)
+        exc.add_note(f"the emulator's stderr: {err.strip()}")
         raise
     return proc, port, banner
