@@ -3,29 +3,19 @@
 //! link watchdog trips.
 #![allow(clippy::expect_used, clippy::unwrap_used, clippy::panic)] // tests may panic
 
+mod common;
+
 use std::net::UdpSocket;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use common::square;
 use rehabarm_core::{
     spawn, AxisParams, Controller, ControllerConfig, FaultCause, LevelMapping, LoopCommand,
-    LoopConfig, Polygon, SafetyLimits, Supervisor, UdpDevice,
+    LoopConfig, SafetyLimits, Supervisor, UdpDevice,
 };
 use rehabarm_sim::{serve, EmulatorConfig, SimDevice, SubjectParams, VirtualSubject};
-
-fn square(cx: f64, half: f64) -> Polygon {
-    Polygon::new(
-        &[
-            [cx - half, -half],
-            [cx + half, -half],
-            [cx + half, half],
-            [cx - half, half],
-        ],
-        [cx, 0.0],
-    )
-    .unwrap()
-}
 
 #[test]
 fn a_session_over_loopback_with_packet_loss_then_a_lost_link() {
@@ -62,12 +52,12 @@ fn a_session_over_loopback_with_packet_loss_then_a_lost_link() {
         session_timeout_s: 5.0,
         small_force_n: 3.0,
         ramp_s: 0.05,
-        walls: [Some(square(-0.4, 0.35)), Some(square(0.4, 0.35))],
+        walls: [Some(square(-0.4, 0.0, 0.35)), Some(square(0.4, 0.0, 0.35))],
         travel_m: travel,
     };
     let controller = Controller::new(
         ControllerConfig {
-            boundaries: [square(-0.4, 0.3), square(0.4, 0.3)],
+            boundaries: [square(-0.4, 0.0, 0.3), square(0.4, 0.0, 0.3)],
             base: AxisParams::new(0.5, 1.0, 0.0, 0.0).unwrap(),
             mapping: LevelMapping::Compliance,
             d0_m: 0.1,
