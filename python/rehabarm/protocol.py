@@ -496,11 +496,18 @@ class Protocol(ConfigModel):
         """A phase's desired indicators with this protocol's Fitts constants (Eq 15-19)."""
         return phase.desired(self.difficulty.fitts_a_s, self.difficulty.fitts_b_s)
 
-    def eta_learner(self) -> EtaLearner:
-        """A fresh :class:`~rehabarm.constraint.EtaLearner` with these settings (Eq 8, 11)."""
+    def eta_learner(self, eta0_per_m2: float | None = None) -> EtaLearner:
+        """A fresh :class:`~rehabarm.constraint.EtaLearner` with these settings (Eq 8, 11),
+        starting from `eta0_per_m2` (e.g. learnt in an earlier session) or ``[field]``'s.
+
+        Raises
+        ------
+        InputError
+            When `eta0_per_m2` lies outside ``[eta] eta_range_per_m2``.
+        """
         lo, hi = self.eta.eta_range_per_m2
         return EtaLearner(
-            eta0=self.field.eta0_per_m2,
+            eta0=self.field.eta0_per_m2 if eta0_per_m2 is None else float(eta0_per_m2),
             d_eta=self.eta.d_eta_per_m2,
             rate=self.eta.rate,
             epsilon_m=self.eta.epsilon_mm * 1e-3,

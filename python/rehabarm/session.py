@@ -148,6 +148,8 @@ class SessionRunner:
         self.fm_ue = {s: float(scores[s]) for s in SIDES}
         self.effort_n = effort_n
         self.eta0 = dict(eta0 or {s: protocol.field.eta0_per_m2 for s in SIDES})
+        for s in SIDES:  # an eta0 out of range fails here, before the store or the robot
+            protocol.eta_learner(self.eta0[s])
         self.seed = int(seed)
         self.workspaces = dict(
             workspaces or build_workspaces(subject, self.setup, samples=samples, seed=seed)
@@ -276,9 +278,7 @@ class SessionRunner:
         """Run every round; returns the result (and stores it as it goes)."""
         began = time.perf_counter()
         session_id = self._open_store()
-        learners = {s: self.protocol.eta_learner() for s in SIDES}
-        for s in SIDES:
-            learners[s] = _with_eta0(learners[s], self.eta0[s])
+        learners = {s: self.protocol.eta_learner(self.eta0[s]) for s in SIDES}
         controllers = self._controllers()
         result = SessionResult(rounds=[], events=[], status="finished", session_id=session_id)
         self._timing = {}
@@ -675,24 +675,6 @@ class SessionRunner:
             loop.close()
         self._pretrained(controllers, data, result, rounds=n, source="in silico",
                          sides_without_movement=still, broken_reaches=broken)  # fmt: skip
-
-
-def _with_eta0(learner: EtaLearner, eta0: float) -> EtaLearner:
-    if eta0 == learner.eta0:
-        return learner
-    if not (learner.eta_min <= eta0 <= learner.eta_max):
-        raise InputError(
-            f"eta0 = {eta0!r}: expected within [{learner.eta_min:g}, {learner.eta_max:g}] 1/m^2"
-        )
-    return EtaLearner(
-        eta0=eta0,
-        d_eta=learner.d_eta,
-        rate=learner.rate,
-        epsilon_m=learner.epsilon_m,
-        rule=learner.rule,
-        eta_min=learner.eta_min,
-        eta_max=learner.eta_max,
-    )
 
 
 def _table(rows: Columns, round_index: int, t_first: float) -> pa.Table:

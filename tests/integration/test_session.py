@@ -24,7 +24,7 @@ import pytest
 from emulator import start_emulator
 from rehabarm import Setup, Subject, build_workspaces
 from rehabarm.constraint import RepulsiveField
-from rehabarm.errors import SessionError
+from rehabarm.errors import InputError, SessionError
 from rehabarm.protocol import Protocol, ProtocolSource, read_protocol
 from rehabarm.session import SessionRunner
 from rehabarm.store import open_store
@@ -156,6 +156,20 @@ k = 0.08
 duration_s = 1.0
 rest_s = 0.3
 """
+
+
+def test_an_eta0_out_of_range_is_refused_before_anything_is_stored(
+    tmp_path: Path, subject: Subject, spaces
+) -> None:
+    source = write_protocol(tmp_path, ROUND_TRIP)
+    url = f"sqlite:///{tmp_path / 'eta0.db'}"
+    with open_store(url) as store:
+        with pytest.raises(InputError, match=r"eta0 = 6000.0: expected eta_min <= eta0 <= eta_max"):
+            SessionRunner(
+                source.protocol, subject, store=store, protocol_text=source.text,
+                workspaces=spaces, seed=0, eta0={"left": 530.0, "right": 6000.0},
+            )  # fmt: skip
+        assert store.sessions() == []
 
 
 def test_a_round_faulted_twice_aborts_the_session(tmp_path: Path, subject: Subject, spaces) -> None:
