@@ -21,9 +21,8 @@ from rich.progress import Progress
 from rich.table import Table
 
 from rehabarm.analysis import summary
-from rehabarm.errors import ConfigError
 from rehabarm.plots import PAPER_TARGETS_MM, plot_workspaces, save
-from rehabarm.protocol import Protocol, read_protocol
+from rehabarm.protocol import read_protocol
 from rehabarm.report import write_report
 from rehabarm.session import SessionRunner
 from rehabarm.setup import Setup
@@ -73,24 +72,6 @@ def _subject_summary(
     }
 
 
-def check_eta_carries(first: Protocol, second: Protocol) -> None:
-    """Refuse to start ``second`` from the eta learnt in ``first`` under another field.
-
-    eta sets the field's shape only; its range d0 and its gain complete it (Eq 5-7). The eta
-    that experiment 1 tuned to the subject describes the same field in experiment 2 only if
-    both protocols give the same d0 and gain.
-    """
-    a, b = first.field, second.field
-    for name in ("d0_mm", "gain_nm"):
-        if getattr(a, name) != getattr(b, name):
-            raise ConfigError(
-                f"protocol {second.name}",
-                f"field.{name}",
-                getattr(b, name),
-                f"{getattr(a, name)!r}, as in {first.name}, whose learnt eta it starts from",
-            )
-
-
 def run_demo(
     out: Path,
     *,
@@ -106,7 +87,7 @@ def run_demo(
     console = Console(stderr=True, quiet=not progress)
     store = open_store(db)  # before anything runs: an unusable database fails here
     experiments = [read_protocol("experiment1"), read_protocol("experiment2")]
-    check_eta_carries(experiments[0].protocol, experiments[1].protocol)
+    experiments[1].protocol.check_eta_from(experiments[0].protocol)
     total = sum(p.rounds for e in experiments for p in e.protocol.phases) * len(DEMO_HEIGHTS_MM)
     subjects, all_spaces = [], []
     timing = {"simulated_s": 0.0, "sessions_s": 0.0, "reports_s": 0.0, "loop_s": 0.0}

@@ -8,6 +8,7 @@ The session runner (:mod:`rehabarm.session`) plays the sweep on the virtual subj
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
@@ -78,15 +79,6 @@ def sweep_plan(
         block = np.sort(rng.uniform(max(lo, 0.005), hi, size=(count, 2)), axis=0)
         for j in range(count):
             template = by_level[level][j % len(by_level[level])]
-            sweep.append(
-                PlannedRound(
-                    len(sweep),
-                    template.phase,
-                    level,
-                    template.tasks,
-                    template.duration_s,
-                    template.movement_s,
-                )
-            )
+            sweep.append(dataclasses.replace(template, index=len(sweep), level=level))
         ks = np.vstack([ks, block])
     return sweep, ks

@@ -516,6 +516,28 @@ class Protocol(ConfigModel):
             eta_max=hi,
         )
 
+    def check_eta_from(self, earlier: Protocol) -> None:
+        """Refuse to start this protocol from the eta learnt in `earlier` under another field.
+
+        eta sets the field's shape only; its range d0 and its gain complete it (Eq 5-7): the
+        eta an earlier session tuned to the subject describes the same field here only if both
+        protocols give the same d0 and gain.
+
+        Raises
+        ------
+        ConfigError
+            Naming the field that differs and the value expected.
+        """
+        for name in ("d0_mm", "gain_nm"):
+            here, there = getattr(self.field, name), getattr(earlier.field, name)
+            if here != there:
+                raise ConfigError(
+                    f"protocol {self.name}",
+                    f"field.{name}",
+                    here,
+                    f"{there!r}, as in {earlier.name}, whose learnt eta it starts from",
+                )
+
     def resolved(self) -> dict[str, Any]:
         """Every setting, defaults filled in, as JSON-able data (``None``: not used by a phase's
         task); ``Protocol.from_mapping(p.resolved()) == p``."""

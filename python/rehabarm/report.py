@@ -277,8 +277,9 @@ def _levels_section(rounds: Sequence[RoundRecord]) -> str:
         + '<p class="note">The learned k of a trial is the k in force during its last round; '
         "desired values are the mean over the trial's rounds (constant within a trial), as the "
         "rounds are measured: the ideal minimum-jerk reach of Eq 15-19 through the same "
-        "segmentation and filter (from onset to offset at 5 % of the peak speed it spans 0.881 "
-        "of the full duration, with a smoothness of 0.603 rather than 8/15).</p>"
+        "segmentation and filter (with experiment 2's, from onset to offset at 5 % of the peak "
+        "speed, it spans 0.881 of the full duration, with a smoothness of 0.603 rather than "
+        "8/15).</p>"
     )
 
 

@@ -13,7 +13,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rehabarm.demo import check_eta_carries
 from rehabarm.difficulty import ControllerSettings
 from rehabarm.errors import ConfigError, InputError
 from rehabarm.protocol import (
@@ -94,11 +93,11 @@ def test_experiment2_runs_in_the_field_whose_eta_experiment1_learns() -> None:
     same (d0 and gain), or the eta tuned to the subject would describe another field."""
     first, second = load_protocol("experiment1"), load_protocol("experiment2")
     assert (second.field.d0_mm, second.field.gain_nm) == (first.field.d0_mm, first.field.gain_nm)
-    check_eta_carries(first, second)
+    second.check_eta_from(first)
     stronger = second.model_copy(update={"field": second.field.model_copy(update={"gain_nm": 1.0})})
     refused = r"experiment2: field.gain_nm = 1.0: 0.3, as in experiment1"
     with pytest.raises(ConfigError, match=refused):
-        check_eta_carries(first, stronger)
+        stronger.check_eta_from(first)
 
 
 def test_examples_are_relative_links_to_the_packaged_files(examples: Path) -> None:
