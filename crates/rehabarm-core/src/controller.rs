@@ -12,11 +12,13 @@
 use crate::admittance::{step, AxisParams, AxisState, LevelMapping};
 use crate::coupling::{CouplingParams, MirrorCoupling};
 use crate::device::{Device, DeviceCommand, HandleCommand};
+use crate::device::{DeviceSample, HANDLES};
 use crate::error::CoreError;
+use crate::fault::FaultEvent;
 use crate::field::{repulsive_force, FieldParams};
 use crate::geometry::Polygon;
 use crate::ramp::Ramp;
-use crate::safety::{DeviceSample, FaultEvent, SafetyState, Supervisor, HANDLES};
+use crate::safety::{SafetyState, Supervisor};
 
 /// How the controller is set up: immutable.
 #[derive(Debug, Clone)]

@@ -12,9 +12,9 @@
 //! With a velocity admittance `v = k F` and a passive follower, a leader moving steadily at `v`
 //! is followed at the same speed with the lag `v / (k K)` (the tests check this closed form).
 
+use crate::device::HANDLES;
 use crate::error::CoreError;
 use crate::ramp::Ramp;
-use crate::safety::HANDLES;
 
 /// The spring-damper of the coupling: immutable, validated.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -148,6 +148,7 @@ impl MirrorCoupling {
                         command: "set_coupling",
                         state: "coupled",
                         reason: "the other handle still leads: switch the coupling off first",
+                        cause: None,
                     });
                 }
                 self.leader = Some(l);

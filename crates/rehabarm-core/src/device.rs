@@ -5,7 +5,33 @@
 //! simulator is one more device, never a special path through the controller.
 
 use crate::error::CoreError;
-use crate::safety::{DeviceSample, HANDLES};
+
+/// Number of handles (left, right).
+pub const HANDLES: usize = 2;
+
+/// What the device reports for one handle, device frame, SI.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct HandleSample {
+    /// Position [m].
+    pub position_m: [f64; 3],
+    /// Velocity [m/s].
+    pub velocity_m_s: [f64; 3],
+    /// Force the person applies, from the handle's force sensor [N].
+    pub force_n: [f64; 3],
+}
+
+/// One sample of the device: both handles and the e-stop, stamped with the device's time.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct DeviceSample {
+    /// When the device measured it, on the device's own clock [s]: any constant offset from
+    /// the loop's clock, and strictly increasing from one sample to the next (the supervisor
+    /// checks both: docs/safety.md, "The robot's clock").
+    pub time_s: f64,
+    /// Left and right handles.
+    pub handles: [HandleSample; HANDLES],
+    /// The e-stop input: true when pressed.
+    pub estop: bool,
+}
 
 /// What the controller asks of one handle: a velocity, device frame [m/s].
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -34,6 +60,17 @@ impl DeviceCommand {
             handles: [HandleCommand::default(); HANDLES],
             hold: true,
         }
+    }
+
+    /// The first value (time, then velocities) that is NaN or infinite, if any: a robot
+    /// refuses such a command and holds.
+    ///
+    /// Real-time safe.
+    pub fn non_finite(&self) -> Option<f64> {
+        std::iter::once(&self.time_s)
+            .chain(self.handles.iter().flat_map(|h| h.velocity_m_s.iter()))
+            .copied()
+            .find(|v| !v.is_finite())
     }
 }
 

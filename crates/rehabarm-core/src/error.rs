@@ -2,7 +2,12 @@
 
 use thiserror::Error;
 
-use crate::safety::FaultCause;
+use crate::fault::FaultCause;
+
+/// `: <cause>` when there is one, for a refusal's message.
+fn because(cause: &Option<FaultCause>) -> String {
+    cause.map(|c| format!(": {c}")).unwrap_or_default()
+}
 
 /// Every error the core reports. `Copy` and allocation-free, so that a real-time query can
 /// return one instead of panicking.
@@ -72,7 +77,7 @@ pub enum CoreError {
         value: f64,
     },
     /// The safety supervisor refused a command.
-    #[error("{command} refused in state {state}: {reason}")]
+    #[error("{command} refused in state {state}: {reason}{}", because(.cause))]
     Refused {
         /// The command (`"start"`, `"reset"`...).
         command: &'static str,
@@ -80,9 +85,11 @@ pub enum CoreError {
         state: &'static str,
         /// Why.
         reason: &'static str,
+        /// The check that fails, when a check is why.
+        cause: Option<FaultCause>,
     },
     /// The safety supervisor faulted (a run stops on it).
-    #[error("safety fault at {time_s} s: {cause:?}")]
+    #[error("safety fault at {time_s} s: {cause}")]
     SafetyFault {
         /// When [s].
         time_s: f64,

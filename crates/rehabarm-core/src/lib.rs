@@ -2,8 +2,9 @@
 //!
 //! Everything that runs every control tick lives here, in plain Rust with no Python: geometry on
 //! the workspace boundary and the repulsive field, the admittance law and parameter ramps, the
-//! safety supervisor; device I/O and the loop are next. `crates/rehabarm-py` is the only crate that knows
-//! pyo3; it exposes this crate to Python as `rehabarm._core`.
+//! safety supervisor with its limits and the robot's clock, the device boundary with the UDP
+//! bridge, and the loop thread. `crates/rehabarm-py` is the only crate that knows pyo3; it
+//! exposes this crate to Python as `rehabarm._core`.
 //!
 //! Functions documented "Real-time safe" neither allocate nor panic: they return a status.
 
@@ -11,27 +12,33 @@ pub mod admittance;
 pub mod controller;
 pub mod coupling;
 pub mod device;
+pub mod device_clock;
 pub mod error;
+pub mod fault;
 pub mod field;
 pub mod geometry;
+pub mod limits;
 pub mod ramp;
 pub mod runtime;
 pub mod safety;
+pub mod stats;
 pub mod udp;
 
 pub use admittance::{AxisParams, AxisState, LevelMapping};
 pub use controller::{Controller, ControllerConfig, TickSample};
 pub use coupling::{coupling_force, mirror, CouplingParams, MirrorCoupling};
-pub use device::{Device, DeviceCommand, HandleCommand};
+pub use device::{Device, DeviceCommand, DeviceSample, HandleCommand, HandleSample, HANDLES};
+pub use device_clock::{ClockLimits, DeviceClock};
 pub use error::CoreError;
+pub use fault::{FaultCause, FaultEvent};
 pub use field::{repulsive, FieldParams, FieldSample};
 pub use geometry::{Boundary, Obstacle, Point2, Polygon};
+pub use limits::SafetyLimits;
 pub use ramp::Ramp;
-pub use runtime::{spawn, LoopCommand, LoopConfig, LoopHandle, LoopReply, LoopReport, PeriodStats};
-pub use safety::{
-    DeviceSample, FaultCause, FaultEvent, HandleSample, SafetyLimits, SafetyState, Supervisor,
-    Verdict,
+pub use runtime::{
+    spawn, Answer, LoopCommand, LoopConfig, LoopHandle, LoopReply, LoopReport, PeriodStats,
 };
+pub use safety::{SafetyState, Supervisor, Verdict};
 pub use udp::{LinkStats, UdpDevice};
 
 /// Version of this crate, identical to the Python package version (one workspace version).

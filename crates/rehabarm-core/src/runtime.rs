@@ -29,7 +29,9 @@ use rtrb::{Consumer, Producer, RingBuffer};
 use crate::controller::{Controller, TickSample};
 use crate::device::{Device, DeviceCommand};
 use crate::error::CoreError;
-use crate::safety::{FaultEvent, SafetyState};
+use crate::fault::FaultEvent;
+use crate::safety::SafetyState;
+pub use crate::stats::PeriodStats;
 
 /// What the session layer can ask of the loop.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -44,8 +46,10 @@ pub enum LoopCommand {
     Resume,
     /// Supervisor: -> idle.
     Stop,
-    /// Supervisor: fault -> idle, once the cause is gone.
+    /// Supervisor: fault -> idle, once the cause is gone (idle holds: no motion).
     Reset,
+    /// The supervisor's state, unchanged.
+    Status,
     /// Supervisor: any -> fault, at once.
     EStop,
     /// The session layer is alive.
@@ -89,8 +93,18 @@ impl LoopCommand {
     }
 }
 
-/// The loop's answer to an answered command: the supervisor's state after it, or why not.
-pub type LoopReply = Result<SafetyState, CoreError>;
+/// What the loop answers to a command it applied.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Answer {
+    /// The supervisor's state after the command.
+    pub state: SafetyState,
+    /// When the command took effect, on the loop's clock [s] (the last tick's time: the tick
+    /// after it is the first to act on it).
+    pub time_s: f64,
+}
+
+/// The loop's answer to an answered command: the state after it and when, or why not.
+pub type LoopReply = Result<Answer, CoreError>;
 
 /// How the loop runs.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -125,81 +139,6 @@ impl Default for LoopConfig {
             max_ticks: 0,
             telemetry_capacity: 1 << 16,
         }
-    }
-}
-
-const BINS: usize = 20_000; // 1 us bins up to 20 ms
-
-/// Tick-period statistics in a preallocated histogram (no allocation per tick).
-#[derive(Debug, Clone)]
-pub struct PeriodStats {
-    bins: Box<[u32; BINS]>,
-    count: u64,
-    above: u64,
-    overruns: u64,
-    max_s: f64,
-    nominal_s: f64,
-}
-
-impl PeriodStats {
-    /// Empty statistics for a nominal period; a period over 1.5 times it is an overrun.
-    pub fn new(nominal_s: f64) -> Self {
-        PeriodStats {
-            bins: Box::new([0; BINS]),
-            count: 0,
-            above: 0,
-            overruns: 0,
-            max_s: 0.0,
-            nominal_s,
-        }
-    }
-
-    /// Record one period [s].
-    ///
-    /// Real-time safe.
-    pub fn record(&mut self, period_s: f64) {
-        self.count += 1;
-        self.max_s = self.max_s.max(period_s);
-        if period_s > 1.5 * self.nominal_s {
-            self.overruns += 1;
-        }
-        let bin = (period_s * 1e6).floor();
-        if bin >= 0.0 && (bin as usize) < BINS {
-            self.bins[bin as usize] += 1;
-        } else {
-            self.above += 1;
-        }
-    }
-
-    /// Periods recorded.
-    pub fn count(&self) -> u64 {
-        self.count
-    }
-
-    /// Periods over 1.5 times the nominal one.
-    pub fn overruns(&self) -> u64 {
-        self.overruns
-    }
-
-    /// The longest period [s].
-    pub fn max_s(&self) -> f64 {
-        self.max_s
-    }
-
-    /// The `q` quantile of the periods (0..1) [s], to the microsecond; NaN when empty.
-    pub fn quantile_s(&self, q: f64) -> f64 {
-        if self.count == 0 {
-            return f64::NAN;
-        }
-        let rank = ((q.clamp(0.0, 1.0) * self.count as f64).ceil() as u64).max(1);
-        let mut seen = 0u64;
-        for (i, &n) in self.bins.iter().enumerate() {
-            seen += u64::from(n);
-            if seen >= rank {
-                return (i as f64 + 0.5) * 1e-6;
-            }
-        }
-        self.max_s
     }
 }
 
@@ -347,6 +286,7 @@ fn apply<D: Device>(
         LoopCommand::Resume => s.resume().map(|_| None),
         LoopCommand::Stop => s.stop().map(|_| None),
         LoopCommand::Reset => s.reset().map(|_| None),
+        LoopCommand::Status => Ok(None),
         LoopCommand::EStop => Ok(s.estop().fault),
         LoopCommand::Heartbeat => {
             s.heartbeat(now_s);
@@ -391,12 +331,16 @@ impl Rings {
                 LoopCommand::Grant { ticks } => self.granted = self.granted.saturating_add(ticks),
                 _ => {
                     let result = apply(controller, device, command, now_s);
+                    let answer = |c: &mut Controller| Answer {
+                        state: c.supervisor().state(),
+                        time_s: now_s,
+                    };
                     let reply = match result {
                         Ok(Some(event)) => {
                             let _ = self.fault_out.push(event);
-                            Ok(controller.supervisor().state())
+                            Ok(answer(controller))
                         }
-                        Ok(None) => Ok(controller.supervisor().state()),
+                        Ok(None) => Ok(answer(controller)),
                         Err(e) => {
                             self.refused = Some(e);
                             Err(e)

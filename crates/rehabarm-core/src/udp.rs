@@ -9,8 +9,8 @@
 use std::net::{SocketAddr, UdpSocket};
 
 use crate::device::{Device, DeviceCommand, HandleCommand};
+use crate::device::{DeviceSample, HandleSample, HANDLES};
 use crate::error::CoreError;
-use crate::safety::{DeviceSample, HandleSample, HANDLES};
 
 /// Frame magic, "RHBM" in the first four bytes.
 pub const MAGIC: [u8; 4] = *b"RHBM";

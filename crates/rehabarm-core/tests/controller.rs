@@ -29,7 +29,7 @@ fn start(c: &mut Controller, robot: &mut TestRobot) -> f64 {
 fn holds_until_running_then_moves_at_k_times_f() {
     let mut c = controller(0.02);
     let mut robot = TestRobot::new();
-    c.tick(&mut robot, 0.0);
+    c.tick(&mut robot, -0.001); // a tick before the start (the robot's time must rise)
     assert!(robot.last_hold);
     let mut t = start(&mut c, &mut robot);
     robot.force[0] = [2.0, 0.0, 0.0]; // the person pushes the left handle right (1 N ok to start)

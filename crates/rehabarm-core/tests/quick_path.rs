@@ -128,7 +128,7 @@ fn limits_decide_as_the_norm_does_at_every_ulp() {
                 } else {
                     sample([-0.4, 0.0, 0.0], v, [0.0; 3])
                 };
-                let cause = check_sample(&limits, &s, 1.0);
+                let cause = check_sample(&limits, &s);
                 let expected = norm(v) > limit;
                 match cause {
                     Some(FaultCause::ForceLimit { force_n, .. }) if is_force => {
@@ -147,7 +147,7 @@ fn limits_decide_as_the_norm_does_at_every_ulp() {
     // an overflowing norm is over any limit
     let huge = sample([-0.4, 0.0, 0.0], [0.0; 3], [1e200, 1e200, 0.0]);
     assert!(matches!(
-        check_sample(&limits, &huge, 1.0),
+        check_sample(&limits, &huge),
         Some(FaultCause::SensorOutOfRange { force_n, .. }) if force_n.is_infinite()
     ));
 }
@@ -163,7 +163,7 @@ fn the_wall_check_is_the_full_query() {
             continue; // out of travel: another check
         }
         let crossed = matches!(
-            check_sample(&limits, &sample(p, [0.0; 3], [0.0; 3]), 1.0),
+            check_sample(&limits, &sample(p, [0.0; 3], [0.0; 3])),
             Some(FaultCause::WallCrossed { .. })
         );
         let inside = wall.obstacle([p[0], p[1]]).expect("query").inside;

@@ -8,8 +8,8 @@ use std::time::{Duration, Instant};
 
 use common::TestRobot;
 use rehabarm_core::{
-    spawn, Controller, CoreError, Device, DeviceCommand, DeviceSample, FaultCause, LoopCommand,
-    LoopConfig, LoopHandle, LoopReply, PeriodStats, SafetyLimits, SafetyState,
+    spawn, Answer, Controller, CoreError, Device, DeviceCommand, DeviceSample, FaultCause,
+    LoopCommand, LoopConfig, LoopHandle, LoopReply, PeriodStats, SafetyLimits, SafetyState,
 };
 
 fn controller() -> Controller {
@@ -230,8 +230,15 @@ fn stepped_runs_exactly_the_granted_ticks_and_never_drops() {
     handle.commands.push(LoopCommand::Arm).unwrap();
     handle.commands.push(LoopCommand::Start).unwrap();
     handle.wake();
-    assert_eq!(reply(&mut handle), Ok(SafetyState::Ready));
-    assert_eq!(reply(&mut handle), Ok(SafetyState::Running));
+    // each answer says when it took effect: after the one tick run so far
+    let at = |state| {
+        Ok(Answer {
+            state,
+            time_s: first.time_s,
+        })
+    };
+    assert_eq!(reply(&mut handle), at(SafetyState::Ready));
+    assert_eq!(reply(&mut handle), at(SafetyState::Running));
     assert!(handle.replies.is_empty());
     // 3000 ticks in uneven grants, read slowly through a ring of 16
     let grants = [1u64, 999, 7, 1500, 493];

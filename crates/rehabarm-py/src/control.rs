@@ -14,13 +14,13 @@ use numpy::{IntoPyArray, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use rehabarm_core::{
-    spawn, CoreError, CouplingParams, FaultCause, FaultEvent, LoopCommand, LoopConfig, LoopReply,
-    LoopReport, PeriodStats, TickSample, UdpDevice,
+    spawn, Answer, CoreError, CouplingParams, FaultCause, FaultEvent, LoopCommand, LoopConfig,
+    LoopReply, LoopReport, PeriodStats, TickSample, UdpDevice,
 };
 use rehabarm_sim::{SimDevice, Task};
 use rtrb::{Consumer, Producer};
 
-use crate::sim::{subjects, task, Bench, LoopSettings, TaskSpec};
+use crate::sim::{subjects, task, Bench, LimitsArg, LoopSettings, TaskSpec};
 use crate::{core_error, raise};
 
 const SIDES: [&str; 2] = ["left", "right"];
@@ -59,11 +59,11 @@ impl ControlLoop {
     /// Start the loop (see rehabarm.control.ControlLoop for the arguments).
     #[new]
     #[allow(clippy::too_many_arguments)]
-    #[pyo3(signature = (boundaries, references, walls, travel_m, start_m, k, eta, *,
+    #[pyo3(signature = (boundaries, references, walls, travel_m, start_m, k, eta, limits, *,
                         device="sim", udp_local="127.0.0.1:0", udp_peer="127.0.0.1:9870",
                         schedule=Vec::new(), fm_ue=[66.0, 66.0], seed=0, mode="realtime",
                         rate_hz=1000.0, mass_kg=0.5, d0_m=0.1, gain_nm=1.0, ramp_s=0.1,
-                        limits=None, coupling=[200.0, 20.0, 15.0], realtime_priority=true,
+                        coupling=[200.0, 20.0, 15.0], realtime_priority=true,
                         lock_memory=false, telemetry_capacity=65536, effort_n=None))]
     fn new(
         py: Python<'_>,
@@ -74,6 +74,7 @@ impl ControlLoop {
         start_m: [[f64; 3]; 2],
         k: [f64; 2],
         eta: [f64; 2],
+        limits: LimitsArg,
         device: &str,
         udp_local: &str,
         udp_peer: &str,
@@ -86,7 +87,6 @@ impl ControlLoop {
         d0_m: f64,
         gain_nm: f64,
         ramp_s: f64,
-        limits: Option<[f64; 7]>,
         coupling: [f64; 3],
         realtime_priority: bool,
         lock_memory: bool,
@@ -182,9 +182,14 @@ impl ControlLoop {
         })
     }
 
-    /// Send a supervisor command (arm, start, pause, resume, stop, reset, estop) and wait for
-    /// its answer: the state after it. A refusal raises with the supervisor's reason.
+    /// Send a supervisor command (arm, start, pause, resume, stop, reset, estop, status) and
+    /// wait for its answer: the state after it. A refusal raises with the supervisor's reason.
     fn command(&self, py: Python<'_>, name: &str) -> PyResult<String> {
+        Ok(self.command_timed(py, name)?.0)
+    }
+
+    /// As `command`, with when it took effect: (state, time_s on the loop's clock).
+    fn command_timed(&self, py: Python<'_>, name: &str) -> PyResult<(String, f64)> {
         let command = match name {
             "arm" => LoopCommand::Arm,
             "start" => LoopCommand::Start,
@@ -193,16 +198,19 @@ impl ControlLoop {
             "stop" => LoopCommand::Stop,
             "reset" => LoopCommand::Reset,
             "estop" => LoopCommand::EStop,
+            "status" => LoopCommand::Status,
             _ => {
                 return Err(input_error(
                     py,
                     format!(
-                        "command {name:?}: expected arm, start, pause, resume, stop, reset or estop"
+                        "command {name:?}: expected arm, start, pause, resume, stop, reset, \
+                         estop or status"
                     ),
                 ))
             }
         };
-        self.ask(py, command)
+        let answer = self.answer(py, command)?;
+        Ok((answer.state.name().to_string(), answer.time_s))
     }
 
     /// New k [(m/s)/N] and eta [1/m^2] for a handle (0 left, 1 right), ramped in.
@@ -375,6 +383,10 @@ impl ControlLoop {
     }
 
     fn ask(&self, py: Python<'_>, command: LoopCommand) -> PyResult<String> {
+        Ok(self.answer(py, command)?.state.name().to_string())
+    }
+
+    fn answer(&self, py: Python<'_>, command: LoopCommand) -> PyResult<Answer> {
         if self.thread_ended() {
             return Err(loop_error(py, "the loop has ended: start a new one"));
         }
@@ -407,7 +419,7 @@ impl ControlLoop {
             }
         });
         match answer {
-            Ok(Ok(state)) => Ok(state.name().to_string()),
+            Ok(Ok(answer)) => Ok(answer),
             Ok(Err(e)) => Err(refusal(py, e)),
             Err(message) => Err(loop_error(py, message)),
         }
@@ -462,21 +474,14 @@ fn columns<'py>(py: Python<'py>, rows: &[TickSample]) -> PyResult<Bound<'py, PyD
 pub(crate) fn fault_dict<'py>(py: Python<'py>, event: &FaultEvent) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("time_s", event.time_s)?;
-    let (cause, handle, name, value): (&str, Option<usize>, &str, f64) = match event.cause {
-        FaultCause::NonFiniteSensor { handle } => ("NonFiniteSensor", Some(handle), "", 0.0),
-        FaultCause::SensorOutOfRange { handle, force_n } => {
-            ("SensorOutOfRange", Some(handle), "force_n", force_n)
-        }
-        FaultCause::StaleSample { age_s } => ("StaleSample", None, "age_s", age_s),
-        FaultCause::ForceLimit { handle, force_n } => {
-            ("ForceLimit", Some(handle), "force_n", force_n)
-        }
-        FaultCause::SpeedLimit { handle, speed_m_s } => {
-            ("SpeedLimit", Some(handle), "speed_m_s", speed_m_s)
-        }
+    d.set_item("cause", event.cause.name())?;
+    let (handle, values): (Option<usize>, &[(&str, f64)]) = match event.cause {
+        FaultCause::NonFiniteSensor { handle } => (Some(handle), &[]),
+        FaultCause::SensorOutOfRange { handle, force_n }
+        | FaultCause::ForceLimit { handle, force_n } => (Some(handle), &[("force_n", force_n)]),
+        FaultCause::SpeedLimit { handle, speed_m_s } => (Some(handle), &[("speed_m_s", speed_m_s)]),
         FaultCause::WallCrossed { handle, x_m, y_m } => {
-            d.set_item("y_m", y_m)?;
-            ("WallCrossed", Some(handle), "x_m", x_m)
+            (Some(handle), &[("x_m", x_m), ("y_m", y_m)])
         }
         FaultCause::TravelLimit {
             handle,
@@ -484,19 +489,22 @@ pub(crate) fn fault_dict<'py>(py: Python<'py>, event: &FaultEvent) -> PyResult<B
             position_m,
         } => {
             d.set_item("axis", axis)?;
-            ("TravelLimit", Some(handle), "position_m", position_m)
+            (Some(handle), &[("position_m", position_m)])
         }
-        FaultCause::EStop => ("EStop", None, "", 0.0),
-        FaultCause::DeviceLinkLost { silent_s } => ("DeviceLinkLost", None, "silent_s", silent_s),
-        FaultCause::SessionSilent { silent_s } => ("SessionSilent", None, "silent_s", silent_s),
-        _ => ("Unknown", None, "", 0.0),
+        FaultCause::StaleSample { age_s } => (None, &[("age_s", age_s)]),
+        FaultCause::ClockFrozen { time_s } => (None, &[("robot_time_s", time_s)]),
+        FaultCause::ClockBackwards { step_s } => (None, &[("step_s", step_s)]),
+        FaultCause::ClockDrift { lead_s } => (None, &[("lead_s", lead_s)]),
+        FaultCause::DeviceLinkLost { silent_s } | FaultCause::SessionSilent { silent_s } => {
+            (None, &[("silent_s", silent_s)])
+        }
+        _ => (None, &[]),
     };
-    d.set_item("cause", cause)?;
     if let Some(h) = handle {
         d.set_item("side", SIDES[h.min(1)])?;
     }
-    if !name.is_empty() {
-        d.set_item(name, value)?;
+    for (name, value) in values {
+        d.set_item(*name, *value)?;
     }
     Ok(d)
 }

@@ -288,11 +288,18 @@ fn core_version() -> &'static str {
     rehabarm_core::version()
 }
 
+/// The names of the supervisor's fault causes, in the order of its checks (docs/safety.md).
+#[pyfunction]
+fn fault_causes() -> Vec<&'static str> {
+    rehabarm_core::FaultCause::NAMES.to_vec()
+}
+
 /// The `rehabarm._core` extension module.
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", rehabarm_core::VERSION)?;
     m.add_function(wrap_pyfunction!(core_version, m)?)?;
+    m.add_function(wrap_pyfunction!(fault_causes, m)?)?;
     m.add_class::<RepulsiveField>()?;
     m.add_class::<control::ControlLoop>()?;
     m.add_function(wrap_pyfunction!(sim::simulate, m)?)?;

@@ -54,15 +54,29 @@ pub(crate) struct Bench {
     travel_m: [[[f64; 2]; 3]; 2],
 }
 
+/// The supervisor's limits as Python gives them: a mapping with these keys, SI units
+/// (`rehabarm.setup.BenchLimits.core()`; docs/safety.md).
+#[derive(FromPyObject, Clone, Copy)]
+#[pyo3(from_item_all)]
+pub(crate) struct LimitsArg {
+    max_force_n: f64,
+    max_speed_m_s: f64,
+    sensor_range_n: f64,
+    max_sample_age_s: f64,
+    clock_tolerance_s: f64,
+    max_clock_drift: f64,
+    device_timeout_s: f64,
+    session_timeout_s: f64,
+    small_force_n: f64,
+}
+
 /// The controller's settings that are not geometry.
 pub(crate) struct LoopSettings {
     pub mass_kg: f64,
     pub d0_m: f64,
     pub gain_nm: f64,
     pub ramp_s: f64,
-    /// max_force_n, max_speed_m_s, sensor_range_n, max_sample_age_s, device_timeout_s,
-    /// session_timeout_s, small_force_n (docs/safety.md); None: the defaults.
-    pub limits: Option<[f64; 7]>,
+    pub limits: LimitsArg,
 }
 
 impl Bench {
@@ -93,17 +107,17 @@ impl Bench {
         k: [f64; 2],
         eta: [f64; 2],
     ) -> Result<Controller, CoreError> {
-        let [max_force_n, max_speed_m_s, sensor_range_n, max_sample_age_s, device_timeout_s, session_timeout_s, small_force_n] =
-            s.limits
-                .unwrap_or([80.0, 1.0, 200.0, 0.005, 0.02, 1.0, 3.0]);
+        let l = s.limits;
         let safety = SafetyLimits {
-            max_force_n,
-            max_speed_m_s,
-            sensor_range_n,
-            max_sample_age_s,
-            device_timeout_s,
-            session_timeout_s,
-            small_force_n,
+            max_force_n: l.max_force_n,
+            max_speed_m_s: l.max_speed_m_s,
+            sensor_range_n: l.sensor_range_n,
+            max_sample_age_s: l.max_sample_age_s,
+            clock_tolerance_s: l.clock_tolerance_s,
+            max_clock_drift: l.max_clock_drift,
+            device_timeout_s: l.device_timeout_s,
+            session_timeout_s: l.session_timeout_s,
+            small_force_n: l.small_force_n,
             ramp_s: 0.1,
             walls: [Some(self.walls[0].clone()), Some(self.walls[1].clone())],
             travel_m: self.travel_m,
@@ -149,8 +163,8 @@ pub(crate) fn subjects(
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
 #[pyo3(signature = (boundaries, references, walls, travel_m, start_m, left, right, durations_s,
-                    k, eta, fm_ue, seed, dt_s=0.001, mass_kg=0.5, d0_m=0.1, gain_nm=1.0,
-                    ramp_s=0.1, limits=None, effort_n=None))]
+                    k, eta, fm_ue, seed, limits, dt_s=0.001, mass_kg=0.5, d0_m=0.1, gain_nm=1.0,
+                    ramp_s=0.1, effort_n=None))]
 pub fn simulate<'py>(
     py: Python<'py>,
     boundaries: (PyReadonlyArray2<'py, f64>, PyReadonlyArray2<'py, f64>),
@@ -165,12 +179,12 @@ pub fn simulate<'py>(
     eta: [f64; 2],
     fm_ue: [f64; 2],
     seed: u64,
+    limits: LimitsArg,
     dt_s: f64,
     mass_kg: f64,
     d0_m: f64,
     gain_nm: f64,
     ramp_s: f64,
-    limits: Option<[f64; 7]>,
     effort_n: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
     if left.len() != durations_s.len() || right.len() != durations_s.len() {
@@ -236,11 +250,44 @@ pub fn simulate<'py>(
     Ok(out)
 }
 
+/// The emulator's clock as Python describes it: ("none" | "freeze" | "back" | "ahead") with
+/// its start and step, beside an offset and a drift (docs/protocol.md, `rehabarm emulate`).
+fn emulator_clock(
+    py: Python<'_>,
+    offset_s: f64,
+    drift_ppm: f64,
+    fault: &str,
+    fault_at_s: f64,
+    step_s: f64,
+) -> PyResult<rehabarm_sim::EmulatorClock> {
+    use rehabarm_sim::ClockFault;
+    let fault = match fault {
+        "none" => None,
+        "freeze" => Some(ClockFault::Freeze),
+        "back" => Some(ClockFault::StepBack { step_s }),
+        "ahead" => Some(ClockFault::StepAhead { step_s }),
+        _ => {
+            let why = format!("clock fault {fault:?}: expected none, freeze, back or ahead");
+            return Err(raise(py, "InputError", why, "", &[]));
+        }
+    };
+    Ok(rehabarm_sim::EmulatorClock {
+        offset_s,
+        drift: drift_ppm * 1e-6,
+        fault,
+        fault_at_s,
+    })
+}
+
 /// Serve the UDP robot protocol from a simulated robot with resting virtual subjects, until
-/// `duration_s` has passed (0: until interrupted). Returns the emulator's counters.
+/// `duration_s` has passed (0: until interrupted); `on_listen()` is called once the settings
+/// are checked and the socket is bound. Returns the emulator's counters.
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
-#[pyo3(signature = (host, port, start_m, travel_m, rate_hz=1000.0, loss=0.0, seed=0, duration_s=0.0))]
+#[pyo3(signature = (host, port, start_m, travel_m, rate_hz=1000.0, loss=0.0, seed=0,
+                    duration_s=0.0, peer_timeout_s=1.0, clock_offset_s=0.0, clock_drift_ppm=0.0,
+                    clock_fault="none", clock_fault_at_s=0.0, clock_step_s=0.0, estop=None,
+                    silence=None, on_listen=None))]
 pub fn emulate<'py>(
     py: Python<'py>,
     host: String,
@@ -251,10 +298,39 @@ pub fn emulate<'py>(
     loss: f64,
     seed: u64,
     duration_s: f64,
+    peer_timeout_s: f64,
+    clock_offset_s: f64,
+    clock_drift_ppm: f64,
+    clock_fault: &str,
+    clock_fault_at_s: f64,
+    clock_step_s: f64,
+    estop: Option<(f64, f64)>,
+    silence: Option<(f64, f64)>,
+    on_listen: Option<Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     use std::sync::atomic::{AtomicBool, Ordering};
     use std::sync::Arc;
 
+    let config = rehabarm_sim::EmulatorConfig {
+        rate_hz,
+        loss,
+        seed,
+        duration_s,
+        peer_timeout_s,
+        clock: emulator_clock(
+            py,
+            clock_offset_s,
+            clock_drift_ppm,
+            clock_fault,
+            clock_fault_at_s,
+            clock_step_s,
+        )?,
+        estop: estop.map(|(at_s, for_s)| rehabarm_sim::Window { at_s, for_s }),
+        silence: silence.map(|(at_s, for_s)| rehabarm_sim::Window { at_s, for_s }),
+    };
+    config
+        .validate()
+        .map_err(|e| core_error(py, e, "emulate"))?;
     let subjects = [
         VirtualSubject::new(SubjectParams::healthy(), seed.wrapping_mul(2)),
         VirtualSubject::new(SubjectParams::healthy(), seed.wrapping_mul(2) + 1),
@@ -270,12 +346,9 @@ pub fn emulate<'py>(
             &[],
         )
     })?;
-    let config = rehabarm_sim::EmulatorConfig {
-        rate_hz,
-        loss,
-        seed,
-        duration_s,
-    };
+    if let Some(callback) = on_listen {
+        callback.call0()?;
+    }
     let stop = Arc::new(AtomicBool::new(false));
     let stop_thread = Arc::clone(&stop);
     let worker =
@@ -305,5 +378,7 @@ pub fn emulate<'py>(
     out.set_item("dropped", stats.dropped)?;
     out.set_item("commands", stats.commands)?;
     out.set_item("refused", stats.refused)?;
+    out.set_item("non_finite", stats.non_finite)?;
+    out.set_item("foreign", stats.foreign)?;
     Ok(out)
 }

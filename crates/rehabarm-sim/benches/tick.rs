@@ -32,6 +32,8 @@ fn setup() -> (Controller, SimDevice) {
         max_speed_m_s: 1.0,
         sensor_range_n: 200.0,
         max_sample_age_s: 0.005,
+        clock_tolerance_s: 0.005,
+        max_clock_drift: 2e-4,
         device_timeout_s: 0.02,
         session_timeout_s: 1.0,
         small_force_n: 3.0,

@@ -149,7 +149,15 @@ impl Device for SimDevice {
         }))
     }
 
+    /// Take a command; one that is not finite is refused and the robot holds instead.
     fn write(&mut self, command: &DeviceCommand) -> Result<(), CoreError> {
+        if let Some(value) = command.non_finite() {
+            self.command = DeviceCommand::hold(self.time_s);
+            return Err(CoreError::NonFiniteValue {
+                name: "command",
+                value,
+            });
+        }
         self.command = *command;
         Ok(())
     }

@@ -7,6 +7,6 @@ pub mod run;
 pub mod subject;
 
 pub use device::SimDevice;
-pub use emulator::{serve, EmulatorConfig, EmulatorStats};
+pub use emulator::{serve, ClockFault, EmulatorClock, EmulatorConfig, EmulatorStats, Window};
 pub use run::{run_rounds, RoundSpec, Row};
 pub use subject::{SubjectParams, Task, VirtualSubject};

@@ -1,6 +1,7 @@
 //! The real network path on loopback: the controller's loop thread with a UdpDevice, the
 //! emulator serving a SimDevice, 5 % of the samples lost; then the emulator stops and the
-//! link watchdog trips.
+//! link watchdog trips. And the emulator's own rules: one peer at a time, a non-finite command
+//! refused (the robot holds), its clock scripted.
 #![allow(clippy::expect_used, clippy::unwrap_used, clippy::panic)] // tests may panic
 
 mod common;
@@ -11,11 +12,14 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use common::square;
+use rehabarm_core::udp::{decode_sample, encode_command, COMMAND_LEN};
 use rehabarm_core::{
-    spawn, AxisParams, Controller, ControllerConfig, FaultCause, LevelMapping, LoopCommand,
-    LoopConfig, SafetyLimits, Supervisor, UdpDevice,
+    spawn, AxisParams, Controller, ControllerConfig, CoreError, DeviceCommand, DeviceSample,
+    FaultCause, LevelMapping, LoopCommand, LoopConfig, SafetyLimits, Supervisor, UdpDevice,
 };
-use rehabarm_sim::{serve, EmulatorConfig, SimDevice, SubjectParams, VirtualSubject};
+use rehabarm_sim::{
+    serve, ClockFault, EmulatorClock, EmulatorConfig, SimDevice, SubjectParams, VirtualSubject,
+};
 
 #[test]
 fn a_session_over_loopback_with_packet_loss_then_a_lost_link() {
@@ -33,10 +37,9 @@ fn a_session_over_loopback_with_packet_loss_then_a_lost_link() {
     let stop = Arc::new(AtomicBool::new(false));
     let stop_emulator = Arc::clone(&stop);
     let config = EmulatorConfig {
-        rate_hz: 1000.0,
         loss: 0.05,
         seed: 7,
-        duration_s: 0.0,
+        ..EmulatorConfig::default()
     };
     let emulator = std::thread::spawn(move || serve(&emulator_socket, sim, config, &stop_emulator));
 
@@ -48,6 +51,8 @@ fn a_session_over_loopback_with_packet_loss_then_a_lost_link() {
         // can be descheduled for longer than a robot's 20 ms (measured once: a lost link before
         // the robot went silent)
         max_sample_age_s: 0.05,
+        clock_tolerance_s: 0.005,
+        max_clock_drift: 2e-4,
         device_timeout_s: 0.05,
         session_timeout_s: 5.0,
         small_force_n: 3.0,
@@ -114,4 +119,140 @@ fn a_session_over_loopback_with_packet_loss_then_a_lost_link() {
         matches!(fault.cause, FaultCause::DeviceLinkLost { silent_s } if silent_s < 0.06),
         "{fault:?}"
     );
+}
+
+/// A simulated robot at rest, for the emulator tests below.
+fn resting_robot() -> SimDevice {
+    let travel = [
+        [[-0.8, -0.02], [-0.4, 0.4], [-0.1, 0.1]],
+        [[0.02, 0.8], [-0.4, 0.4], [-0.1, 0.1]],
+    ];
+    let subjects = [
+        VirtualSubject::new(SubjectParams::healthy(), 1),
+        VirtualSubject::new(SubjectParams::healthy(), 2),
+    ];
+    SimDevice::new(subjects, [[-0.4, 0.1, 0.0], [0.4, 0.1, 0.0]], travel, 0.002).unwrap()
+}
+
+/// A command frame with the given velocity of the left handle along x.
+fn command_frame(vx: f64, seq: u32) -> [u8; COMMAND_LEN] {
+    let mut command = DeviceCommand::hold(0.0);
+    command.hold = false;
+    command.handles[0].velocity_m_s[0] = vx;
+    let mut frame = [0u8; COMMAND_LEN];
+    encode_command(&command, seq, &mut frame);
+    frame
+}
+
+/// The samples waiting on `socket` (non-blocking), decoded.
+fn samples(socket: &UdpSocket) -> Vec<DeviceSample> {
+    let mut buf = [0u8; 512];
+    let mut out = Vec::new();
+    while let Ok(n) = socket.recv(&mut buf) {
+        out.push(decode_sample(&buf[..n]).unwrap().1);
+    }
+    out
+}
+
+#[test]
+fn one_peer_at_a_time_and_a_non_finite_command_holds_the_robot() {
+    let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let robot = socket.local_addr().unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let stop_emulator = Arc::clone(&stop);
+    let config = EmulatorConfig {
+        peer_timeout_s: 0.2,
+        ..EmulatorConfig::default()
+    };
+    let emulator =
+        std::thread::spawn(move || serve(&socket, resting_robot(), config, &stop_emulator));
+    let a = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let b = UdpSocket::bind("127.0.0.1:0").unwrap();
+    for s in [&a, &b] {
+        s.set_nonblocking(true).unwrap();
+    }
+    // A moves the left handle at 0.1 m/s; B, meanwhile, tries to take over
+    for i in 0..100 {
+        a.send_to(&command_frame(0.1, i), robot).unwrap();
+        b.send_to(&command_frame(-0.5, i), robot).unwrap();
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let to_a = samples(&a);
+    assert!(to_a.len() > 50, "A was served: {}", to_a.len());
+    assert!(samples(&b).is_empty(), "B took none of the stream");
+    let vx = to_a.last().unwrap().handles[0].velocity_m_s[0];
+    assert!((vx - 0.1).abs() < 1e-3, "A's command moved the robot: {vx}");
+    // A's NaN command: refused, the robot holds; the stream goes on, finite
+    a.send_to(&command_frame(f64::NAN, 100), robot).unwrap();
+    std::thread::sleep(Duration::from_millis(50));
+    let held = samples(&a);
+    assert!(!held.is_empty());
+    assert!(held
+        .iter()
+        .all(|s| s.handles[0].velocity_m_s.iter().all(|v| v.is_finite())));
+    let vx = held.last().unwrap().handles[0].velocity_m_s[0];
+    assert!(vx.abs() < 1e-6, "the robot holds after a NaN command: {vx}");
+    // A falls silent past the peer timeout: B may take over
+    std::thread::sleep(Duration::from_millis(300));
+    for i in 0..20 {
+        b.send_to(&command_frame(-0.05, 200 + i), robot).unwrap();
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    std::thread::sleep(Duration::from_millis(20));
+    assert!(!samples(&b).is_empty(), "B is served once A left");
+    stop.store(true, Ordering::Relaxed);
+    let stats = emulator.join().unwrap().unwrap();
+    assert_eq!(stats.non_finite, 1);
+    assert!(stats.foreign >= 90, "{stats:?}");
+}
+
+#[test]
+fn the_emulator_clock_freezes_steps_and_drifts_as_asked() {
+    let plain = EmulatorClock {
+        offset_s: -100.0,
+        drift: 1e-3,
+        ..EmulatorClock::default()
+    };
+    assert_eq!(plain.time_s(0.0), -100.0);
+    assert!((plain.time_s(10.0) - (-100.0 + 10.01)).abs() < 1e-12);
+    let at = |fault| EmulatorClock {
+        fault: Some(fault),
+        fault_at_s: 2.0,
+        ..EmulatorClock::default()
+    };
+    let frozen = at(ClockFault::Freeze);
+    assert_eq!(
+        (frozen.time_s(1.0), frozen.time_s(2.0), frozen.time_s(5.0)),
+        (1.0, 2.0, 2.0)
+    );
+    let back = at(ClockFault::StepBack { step_s: 0.05 });
+    assert_eq!((back.time_s(1.0), back.time_s(3.0)), (1.0, 2.95));
+    let ahead = at(ClockFault::StepAhead { step_s: 0.05 });
+    assert_eq!((ahead.time_s(1.0), ahead.time_s(3.0)), (1.0, 3.05));
+    // settings out of range are refused, naming the setting
+    let bad = EmulatorConfig {
+        clock: EmulatorClock {
+            fault: Some(ClockFault::StepBack { step_s: -1.0 }),
+            ..EmulatorClock::default()
+        },
+        ..EmulatorConfig::default()
+    };
+    assert!(matches!(
+        bad.validate(),
+        Err(CoreError::InvalidParameter {
+            name: "clock step_s",
+            ..
+        })
+    ));
+    let bad = EmulatorConfig {
+        duration_s: f64::NAN,
+        ..EmulatorConfig::default()
+    };
+    assert!(matches!(
+        bad.validate(),
+        Err(CoreError::InvalidParameter {
+            name: "duration_s",
+            ..
+        })
+    ));
 }

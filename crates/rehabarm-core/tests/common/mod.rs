@@ -112,6 +112,8 @@ pub fn limits() -> SafetyLimits {
         max_speed_m_s: 0.8,
         sensor_range_n: 200.0,
         max_sample_age_s: 0.005,
+        clock_tolerance_s: 0.005,
+        max_clock_drift: 2e-4,
         device_timeout_s: 0.01,
         session_timeout_s: 0.5,
         small_force_n: 3.0,
