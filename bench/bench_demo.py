@@ -34,7 +34,7 @@ def simulation_alone(height_mm: float) -> tuple[float, float]:
     """Wall and simulated seconds of one subject's rounds through _core.simulate."""
     setup = Setup()
     spaces = build_workspaces(Subject(height_mm=height_mm), setup, samples=1_000_000, seed=0)
-    bench = core_bench(spaces, setup, 30.0)
+    bench = core_bench(spaces, setup, setup.limits.wall_margin_mm)
     wall = simulated = 0.0
     for name in ("experiment1", "experiment2"):
         protocol = read_protocol(name).protocol
@@ -55,6 +55,7 @@ def simulation_alone(height_mm: float) -> tuple[float, float]:
             [400.0, 400.0],
             [66.0, 66.0],
             0,
+            setup.limits.core(),
         )
         wall += out["sim_wall_s"]
         simulated += out["simulated_s"]

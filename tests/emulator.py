@@ -34,19 +34,20 @@ def port_taken(port: int) -> bool:
     return False
 
 
-def start_emulator(duration_s: float) -> tuple[subprocess.Popen[str], int, str]:
-    """Start ``rehabarm emulate`` for `duration_s` on a free port and return once it listens:
-    (the process, the port, its banner line). The caller ends the process."""
+def start_emulator(duration_s: float, *options: str) -> tuple[subprocess.Popen[str], int, str]:
+    """Start ``rehabarm emulate`` for `duration_s` on a free port (with more `options`, such
+    as ``--clock-fault freeze``) and return once it listens: (the process, the port, its banner
+    line). The caller ends the process."""
     port = free_udp_port()
     proc = subprocess.Popen(
-        [EXE, "emulate", "--port", str(port), "--duration-s", str(duration_s)],
+        [EXE, "emulate", "--port", str(port), "--duration-s", str(duration_s), *options],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
     try:
         assert proc.stderr is not None
-        banner = proc.stderr.readline()  # printed just before the socket is bound
+        banner = proc.stderr.readline()  # printed once the socket is bound
         deadline = time.monotonic() + 10.0  # a loaded machine can take a while
         while not port_taken(port):
             assert proc.poll() is None, "the emulator ended before it listened"
@@ -58,3 +59,11 @@ def start_emulator(duration_s: float) -> tuple[subprocess.Popen[str], int, str]:
         exc.add_note(f"the emulator's stderr: {err.strip()}")
         raise
     return proc, port, banner
+
+
+def stop_emulator(proc: subprocess.Popen[str]) -> str:
+    """End an emulator started by :func:`start_emulator` (by its pid) and close its pipes; its
+    stdout (the counters it printed, if it ended by itself)."""
+    proc.kill()
+    out, _ = proc.communicate(timeout=10)
+    return out

@@ -11,6 +11,7 @@ __all__ = [
     "__version__",
     "core_version",
     "emulate",
+    "fault_causes",
     "simulate",
     "write_samples_csv",
 ]
@@ -19,6 +20,9 @@ __version__: str
 
 def core_version() -> str:
     """Version of the compiled core; rehabarm refuses to import a core of another version."""
+
+def fault_causes() -> list[str]:
+    """The names of the supervisor's fault causes, in the order of its checks."""
 
 @final
 class RepulsiveField:
@@ -71,12 +75,12 @@ def simulate(
     eta: list[float],
     fm_ue: list[float],
     seed: int,
+    limits: dict[str, float],
     dt_s: float = 0.001,
     mass_kg: float = 0.5,
     d0_m: float = 0.1,
     gain_nm: float = 1.0,
     ramp_s: float = 0.1,
-    limits: list[float] | None = None,
     effort_n: float | None = None,
 ) -> dict[str, Any]: ...
 def write_samples_csv(
@@ -100,6 +104,15 @@ def emulate(
     loss: float = 0.0,
     seed: int = 0,
     duration_s: float = 0.0,
+    peer_timeout_s: float = 1.0,
+    clock_offset_s: float = 0.0,
+    clock_drift_ppm: float = 0.0,
+    clock_fault: str = "none",
+    clock_fault_at_s: float = 0.0,
+    clock_step_s: float = 0.0,
+    estop: tuple[float, float] | None = None,
+    silence: tuple[float, float] | None = None,
+    on_listen: Any = None,
 ) -> dict[str, int]: ...
 
 @final
@@ -115,6 +128,7 @@ class ControlLoop:
         start_m: list[list[float]],
         k: list[float],
         eta: list[float],
+        limits: dict[str, float],
         *,
         device: str = "sim",
         udp_local: str = "127.0.0.1:0",
@@ -128,7 +142,6 @@ class ControlLoop:
         d0_m: float = 0.1,
         gain_nm: float = 1.0,
         ramp_s: float = 0.1,
-        limits: list[float] | None = None,
         coupling: list[float] = ...,
         realtime_priority: bool = True,
         lock_memory: bool = False,
@@ -136,6 +149,7 @@ class ControlLoop:
         effort_n: float | None = None,
     ) -> ControlLoop: ...
     def command(self, name: str) -> str: ...
+    def command_timed(self, name: str) -> tuple[str, float]: ...
     def set_levels(self, handle: int, k: float, eta: float) -> str: ...
     def set_coupling(self, leader: int | None) -> str: ...
     def begin_round(self, round: int) -> str: ...

@@ -387,10 +387,43 @@ def emulate(
         float, typer.Option("--duration-s", help="Stop after this long (0: until Ctrl-C).")
     ] = 0.0,
     seed: SeedOpt = 0,
+    peer_timeout_s: Annotated[
+        float,
+        typer.Option("--peer-timeout-s", help="Silence of the peer served before another may."),
+    ] = 1.0,
+    clock_offset_s: Annotated[
+        float, typer.Option("--clock-offset-s", help="The clock's reading at the start [s].")
+    ] = 0.0,
+    clock_drift_ppm: Annotated[
+        float, typer.Option("--clock-drift-ppm", help="The clock's drift (negative: slow).")
+    ] = 0.0,
+    clock_fault: Annotated[
+        str,
+        typer.Option("--clock-fault", help="none, freeze, back (step back) or ahead (step ahead)."),
+    ] = "none",
+    clock_fault_at_s: Annotated[
+        float, typer.Option("--clock-fault-at-s", help="When the clock fault starts [s].")
+    ] = 0.0,
+    clock_step_s: Annotated[
+        float, typer.Option("--clock-step-s", help="The step of back or ahead [s].")
+    ] = 0.0,
+    estop: Annotated[
+        tuple[float, float] | None,
+        typer.Option("--estop", help="Press the e-stop input AT_S FOR_S after the start [s]."),
+    ] = None,
+    silence: Annotated[
+        tuple[float, float] | None,
+        typer.Option("--silence", help="Send nothing AT_S FOR_S after the start [s]."),
+    ] = None,
 ) -> None:
-    """Serve the UDP robot protocol (docs/protocol.md) from the simulated robot."""
+    """Serve the UDP robot protocol (docs/protocol.md) from the simulated robot.
+
+    The clock options make the samples' time offset, drifting, frozen or stepped, and
+    --estop and --silence press the robot's e-stop or cut the link for a while, to try the
+    supervisor's checks and a session's recovery (docs/safety.md).
+    """
     from rehabarm import _core
-    from rehabarm.plots import PAPER_TARGETS_MM
+    from rehabarm.protocol import PAPER_TARGETS_LEFT_MM
 
     if not 0 < port < 65536:
         raise InputError(f"--port {port}: expected 1..65535")
@@ -398,18 +431,25 @@ def emulate(
         raise InputError(f"--loss {loss:g}: expected a fraction in [0, 1]")
     stp = load_setup(setup)
     start = [
-        [x * 1e-3, y * 1e-3, stp.plane_z_m]
-        for x, y in (PAPER_TARGETS_MM["left"][0], PAPER_TARGETS_MM["right"][0])
+        [sign * x * 1e-3, y * 1e-3, stp.plane_z_m]
+        for sign, (x, y) in ((1.0, PAPER_TARGETS_LEFT_MM[0]), (-1.0, PAPER_TARGETS_LEFT_MM[0]))
     ]
     travel = [stp.travel_m(s).tolist() for s in SIDES]
-    print(
-        f"rehabarm emulator on udp://{host}:{port} ({rate_hz:g} Hz, loss {loss:g})",
-        file=sys.stderr,
-        flush=True,
-    )
+
+    def listening() -> None:  # the settings checked and the socket bound
+        print(
+            f"rehabarm emulator on udp://{host}:{port} ({rate_hz:g} Hz, loss {loss:g})",
+            file=sys.stderr,
+            flush=True,
+        )
+
     stats = _core.emulate(
-        host, port, start, travel, rate_hz=rate_hz, loss=loss, seed=seed, duration_s=duration_s
-    )
+        host, port, start, travel, rate_hz=rate_hz, loss=loss, seed=seed, duration_s=duration_s,
+        peer_timeout_s=peer_timeout_s, clock_offset_s=clock_offset_s,
+        clock_drift_ppm=clock_drift_ppm, clock_fault=clock_fault,
+        clock_fault_at_s=clock_fault_at_s, clock_step_s=clock_step_s, estop=estop,
+        silence=silence, on_listen=listening,
+    )  # fmt: skip
     typer.echo(json.dumps(stats))
 
 
@@ -584,8 +624,15 @@ def session_run(
     db: DbOpt = None,
     seed: SeedOpt = 0,
     fm_ue: Annotated[
-        float, typer.Option("--fm-ue", help="Fugl-Meyer UE score of the virtual subject [0-66].")
+        float,
+        typer.Option(
+            "--fm-ue", help="Fugl-Meyer UE score of the virtual subject's affected side [0-66]."
+        ),
     ] = 66.0,
+    affected_side: Annotated[
+        str | None,
+        typer.Option("--affected-side", help="left, right or none; overrides the subject file's."),
+    ] = None,
     eta0: Annotated[
         float | None,
         typer.Option("--eta0", help="Start eta [1/m^2], e.g. learned in an earlier session."),
@@ -607,17 +654,33 @@ def session_run(
     ] = True,
     as_json: JsonOpt = False,
 ) -> None:
-    """Run a protocol for a subject on a device; every round is stored as it finishes."""
+    """Run a protocol for a subject on a device; every round is stored as it finishes.
+
+    On a robot a fault that needs the operator (an e-stop always) ends the session: resetting
+    and resuming is the dashboard's (rehabarm serve).
+    """
+    from rehabarm.control import parse_device
     from rehabarm.protocol import read_protocol
     from rehabarm.session import SessionRunner
     from rehabarm.store import open_store
 
     subject = load_subject(subject_file, height_mm)
+    if affected_side is not None:
+        data = subject.model_dump(exclude_unset=True, mode="json")
+        subject = Subject.from_mapping({**data, "affected_side": affected_side}, "--affected-side")
     setup = load_setup(setup_file)
     source = read_protocol(protocol)
+    # everything that can be refused is, before the database is created or the robot moves
+    parse_device(device)
+    source.protocol.limits_on(setup.limits)
     if not 0.0 <= fm_ue <= 66.0:
         raise InputError(f"--fm-ue {fm_ue:g}: expected a Fugl-Meyer UE score in [0, 66]")
-    with open_store(database_url(db)) as store:  # before the robot moves
+    if subject.affected_side == "none" and fm_ue != 66.0:
+        raise InputError(
+            f"--fm-ue {fm_ue:g} scores an impaired side: give the affected side (--affected-side "
+            "left or right, or affected_side in the subject file)"
+        )
+    with open_store(database_url(db)) as store:
         for i in pretrain_from or []:
             store.session(i)  # an InputError naming a session that is not there
         history = [r for i in pretrain_from or [] for r in store.rounds(i)]
@@ -664,6 +727,7 @@ def serve(
     device: Annotated[
         str, typer.Option("--device", help="Default device: sim, or udp://HOST:PORT.")
     ] = "sim",
+    setup_file: SetupOpt = None,
     protocols: Annotated[
         Path | None,
         typer.Option("--protocols", help="Directory of protocol TOML files to offer too."),
@@ -679,10 +743,13 @@ def serve(
     ] = None,
 ) -> None:
     """Serve the dashboard (docs/guide/dashboard.md) until Ctrl-C."""
+    from rehabarm.control import parse_device
     from rehabarm.server import run
     from rehabarm.server.security import check_bind
 
     if not 0 < port < 65536:
         raise InputError(f"--port {port}: expected 1..65535")
     check_bind(host, token)  # before the database is opened: exit 2 with the reason
-    run(host, port, database_url(db), device=device, protocols=protocols, token=token)
+    parse_device(device)
+    setup = load_setup(setup_file)
+    run(host, port, database_url(db), device=device, protocols=protocols, token=token, setup=setup)

@@ -16,11 +16,27 @@ from contextvars import ContextVar
 from pathlib import Path
 from typing import Annotated, Any, Self
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Strict, ValidationError
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    Strict,
+    ValidationError,
+    create_model,
+)
 
 from rehabarm.errors import ConfigError
 
-__all__ = ["ConfigModel", "FieldCheckError", "Range", "Triple", "range_within", "within"]
+__all__ = [
+    "ConfigModel",
+    "FieldCheckError",
+    "Range",
+    "Triple",
+    "optional_fields",
+    "range_within",
+    "within",
+]
 
 
 # Where the model being validated came from, and how deep in nested models validation is: the
@@ -126,6 +142,21 @@ def range_within(lo: float, hi: float, unit: str) -> AfterValidator:
         return (a, b)
 
     return AfterValidator(check)
+
+
+def optional_fields(model: type[ConfigModel], name: str, doc: str) -> type[ConfigModel]:
+    """A model with `model`'s fields, each optional (``None``: not given), their bounds and
+    descriptions kept: the settings that may override some of `model`'s, declared once."""
+    fields: dict[str, Any] = {
+        key: (
+            Annotated[field.annotation | None, *field.metadata],  # type: ignore[name-defined]
+            Field(None, description=field.description),
+        )
+        for key, field in model.model_fields.items()
+    }
+    made = create_model(name, __base__=ConfigModel, __doc__=doc, **fields)
+    made.__module__ = model.__module__
+    return made
 
 
 _StrictFloat = Annotated[float, Strict()]

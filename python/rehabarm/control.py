@@ -8,7 +8,10 @@ with its reason), sets k and eta (ramped in), couples the handles, and collects 
 Devices: ``"sim"``, the virtual subject on the simulated robot, in-process, given each round's
 tasks in advance (``schedule``; :meth:`ControlLoop.begin_round` starts one); or
 ``"udp://HOST:PORT"``, a robot's controller (or ``rehabarm emulate``) speaking the protocol of
-docs/protocol.md.
+docs/protocol.md (:func:`parse_device` checks the address before anything starts).
+
+The supervisor's limits are the bench's (:class:`~rehabarm.setup.BenchLimits`, ``setup.limits``)
+or tighter ones; looser ones are refused.
 
 Modes: ``"realtime"`` (the configured rate on absolute deadlines, FIFO priority where the OS
 grants it: a :class:`RuntimeWarning` says when it does not), ``"stepped"`` (as fast as
@@ -31,6 +34,8 @@ Examples
 
 from __future__ import annotations
 
+import ipaddress
+import socket
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -42,23 +47,12 @@ from numpy.typing import NDArray
 
 from rehabarm import _core
 from rehabarm.errors import InputError
-from rehabarm.setup import Setup
+from rehabarm.setup import BenchLimits, Setup
 from rehabarm.sim import core_bench
 from rehabarm.subject import SIDES
 from rehabarm.workspace import Workspace
 
-__all__ = ["LIMIT_KEYS", "ControlLoop", "LoopReport", "parse_device"]
-
-#: The supervisor's limits, in the order the core takes them (docs/safety.md), with defaults.
-LIMIT_KEYS: dict[str, float] = {
-    "max_force_n": 80.0,
-    "max_speed_m_s": 1.0,
-    "sensor_range_n": 200.0,
-    "max_sample_age_s": 0.005,
-    "device_timeout_s": 0.02,
-    "session_timeout_s": 1.0,
-    "small_force_n": 3.0,
-}
+__all__ = ["ControlLoop", "LoopReport", "parse_device"]
 
 Mode = Literal["realtime", "stepped", "free"]
 Task = tuple[str, list[list[float]], float, float]
@@ -107,14 +101,44 @@ class LoopReport:
 
 
 def parse_device(device: str) -> tuple[str, str]:
-    """``"sim"`` -> ("sim", ""); ``"udp://HOST:PORT"`` -> ("udp", "HOST:PORT")."""
+    """``"sim"`` -> ("sim", ""); ``"udp://HOST:PORT"`` -> ("udp", "IP:PORT"), HOST resolved to
+    its IPv4 address (``localhost`` is 127.0.0.1).
+
+    Raises
+    ------
+    InputError
+        For anything else, naming what is wrong: another scheme, a port missing or outside
+        1..65535, an IPv6 address (the UDP bridge speaks IPv4), a host that does not resolve.
+    """
     if device == "sim":
         return "sim", ""
+    expected = "expected 'sim' or 'udp://HOST:PORT' (an IPv4 address or host name, port 1..65535)"
     parts = urlsplit(device)
-    if parts.scheme == "udp" and parts.hostname and parts.port:
-        host = "127.0.0.1" if parts.hostname == "localhost" else parts.hostname
-        return "udp", f"{host}:{parts.port}"
-    raise InputError(f"device {device!r}: expected 'sim' or 'udp://HOST:PORT'")
+    if parts.scheme != "udp" or not parts.netloc or parts.path or parts.query or parts.fragment:
+        raise InputError(f"device {device!r}: {expected}")
+    try:
+        port = parts.port
+    except ValueError:  # not a number, or beyond 65535
+        port = -1
+    if port is None or not 1 <= port <= 65535:
+        raise InputError(f"device {device!r}: the port must be 1..65535; {expected}")
+    host = parts.hostname or ""
+    try:
+        version = ipaddress.ip_address(host).version
+    except ValueError:  # a name, not an address
+        version = 4
+    if version == 6:
+        raise InputError(
+            f"device {device!r}: IPv6 addresses are not supported by the UDP bridge; give "
+            "the robot's IPv4 address or a host name that resolves to one"
+        )
+    try:
+        found = socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_DGRAM)
+    except (socket.gaierror, UnicodeError) as exc:
+        raise InputError(
+            f"device {device!r}: the host {host!r} does not resolve to an IPv4 address ({exc})"
+        ) from None
+    return "udp", f"{found[0][4][0]}:{port}"
 
 
 def _side_index(side: str) -> int:
@@ -139,7 +163,7 @@ class ControlLoop:
     Parameters
     ----------
     workspaces : mapping side -> Workspace
-        Each handle's field boundary; the hard wall is it grown by `wall_margin_mm`.
+        Each handle's field boundary.
     k, eta : float or one per side
         Initial difficulty level [(m/s)/N] and field eta [1/m^2].
     device : "sim" or "udp://HOST:PORT"
@@ -147,8 +171,10 @@ class ControlLoop:
         The simulated subject's task of each round (:func:`rehabarm.sim.task_tuple`).
     start_m : (2, 3) array, optional
         Where the simulated handles start (default: each workspace's reference point).
-    limits : mapping, optional
-        Supervisor limits by the names of :data:`LIMIT_KEYS` (SI units).
+    limits : BenchLimits, optional
+        The supervisor's limits (default ``setup.limits``, the robot's own); each at most the
+        robot's, or :class:`~rehabarm.errors.ConfigError`. The hard wall is each workspace
+        grown by its ``wall_margin_mm``.
     coupling : (stiffness N/m, damping N s/m, max force N)
         The mirror coupling's spring-damper.
     effort_n : float, optional
@@ -174,8 +200,7 @@ class ControlLoop:
         d0_m: float = 0.1,
         gain_nm: float = 1.0,
         ramp_s: float = 0.1,
-        wall_margin_mm: float = 30.0,
-        limits: Mapping[str, float] | None = None,
+        limits: BenchLimits | None = None,
         coupling: tuple[float, float, float] = (200.0, 20.0, 15.0),
         udp_local: str = "127.0.0.1:0",
         realtime_priority: bool = True,
@@ -183,15 +208,18 @@ class ControlLoop:
         effort_n: float | None = None,
     ) -> None:
         kind, peer = parse_device(device)
-        unknown = set(limits or {}) - set(LIMIT_KEYS)
-        if unknown:
-            raise InputError(f"limits: unknown {sorted(unknown)}; expected {list(LIMIT_KEYS)}")
-        limit_values = [float({**LIMIT_KEYS, **(limits or {})}[key]) for key in LIMIT_KEYS]
-        bench = core_bench(workspaces, setup, wall_margin_mm)
+        robot = setup.limits
+        if limits is not None:  # at most the robot's own
+            robot.tightened(limits.model_dump(), "ControlLoop", "limits.")
+        chosen = robot if limits is None else limits
+        bench = core_bench(workspaces, setup, chosen.wall_margin_mm)
         if start_m is None:
             start = [[*bench["references"][h], setup.plane_z_m] for h in range(2)]
         else:
             start = np.asarray(start_m, dtype=float).reshape(2, 3).tolist()
+        self.limits = chosen
+        for side_k in _pair(k, "k"):
+            self._check_k(side_k)
         self.mode = mode
         self.rate_hz = float(rate_hz)
         self._asked_priority = bool(realtime_priority)
@@ -203,6 +231,7 @@ class ControlLoop:
             start,
             _pair(k, "k"),
             _pair(eta, "eta"),
+            chosen.core(),
             device=kind,
             udp_local=udp_local,
             udp_peer=peer or "127.0.0.1:9",
@@ -215,7 +244,6 @@ class ControlLoop:
             d0_m=float(d0_m),
             gain_nm=float(gain_nm),
             ramp_s=float(ramp_s),
-            limits=limit_values,
             coupling=[float(c) for c in coupling],
             realtime_priority=realtime_priority,
             lock_memory=lock_memory,
@@ -224,12 +252,31 @@ class ControlLoop:
         self.report_: LoopReport | None = None
 
     def command(self, name: str) -> str:
-        """arm, start, pause, resume, stop, reset or estop; returns the state after it."""
+        """arm, start, pause, resume, stop, reset, estop or status; returns the state after it.
+
+        A refusal raises :class:`~rehabarm.errors.CommandRefusedError` naming the check that
+        fails. A reset leaves the robot holding (idle): motion needs an arm and a start.
+        """
         return self._loop.command(name)
 
+    def command_timed(self, name: str) -> tuple[str, float]:
+        """As :meth:`command`, with the time it took effect on the loop's clock [s]."""
+        state, time_s = self._loop.command_timed(name)
+        return str(state), float(time_s)
+
     def set_levels(self, side: str, k: float, eta: float) -> str:
-        """New k [(m/s)/N] and eta [1/m^2] for a side, ramped in over the ramp time."""
-        return self._loop.set_levels(_side_index(side), float(k), float(eta))
+        """New k [(m/s)/N] and eta [1/m^2] for a side, ramped in over the ramp time; k at
+        most the limits' ``max_k``."""
+        index = _side_index(side)
+        self._check_k(k)
+        return self._loop.set_levels(index, float(k), float(eta))
+
+    def _check_k(self, k: float) -> None:
+        if not (0.0 <= k <= self.limits.max_k):  # also refuses NaN
+            raise InputError(
+                f"k = {k!r}: expected 0 <= k <= {self.limits.max_k:g} (m/s)/N, the robot's "
+                "limits.max_k"
+            )
 
     def set_coupling(self, leader: str | None) -> str:
         """Mirror-couple with `leader` ("left"/"right") leading, or uncouple (None); ramped."""

@@ -25,19 +25,29 @@ from typing import Annotated, Any, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import Field, Strict, model_validator
+from pydantic import AfterValidator, Field, Strict, model_validator
 
-from rehabarm.config import ConfigModel, FieldCheckError, Range, range_within, within
+from rehabarm import _core
+from rehabarm.config import (
+    ConfigModel,
+    FieldCheckError,
+    Range,
+    optional_fields,
+    range_within,
+    within,
+)
 from rehabarm.constraint import EtaLearner
 from rehabarm.desired import DesiredIndicators, desired_indicators, fitts_duration_s
 from rehabarm.difficulty import ControllerSettings
 from rehabarm.errors import ConfigError, InputError
 from rehabarm.indicators import IndicatorSettings
+from rehabarm.setup import BenchLimits
 from rehabarm.subject import Side, check_side
 
 __all__ = [
     "PAPER_TARGETS_LEFT_MM",
     "REACH_TASKS",
+    "RETRYABLE",
     "TRACE_TASKS",
     "CouplingSettings",
     "DifficultySettings",
@@ -47,6 +57,7 @@ __all__ = [
     "Phase",
     "Protocol",
     "ProtocolSource",
+    "RecoverySettings",
     "builtin_protocols",
     "load_protocol",
     "read_protocol",
@@ -162,68 +173,61 @@ class DifficultySettings(ConfigModel):
         return self
 
 
-class LimitSettings(ConfigModel):
-    """The safety supervisor's limits (docs/safety.md); the Rust core checks them every tick."""
+LimitSettings = optional_fields(
+    BenchLimits,
+    "LimitSettings",
+    """The protocol's safety limits (docs/safety.md): each optional, and at most the robot's.
 
-    max_force_n: Annotated[float, within(1.0, 500.0, "N")] = Field(
-        80.0, description="largest force on a handle before a ForceLimit fault"
-    )
-    max_speed_mm_s: Annotated[float, within(1.0, 5000.0, "mm/s")] = Field(
-        1000.0, description="largest handle speed before a SpeedLimit fault"
-    )
-    sensor_range_n: Annotated[float, within(1.0, 5000.0, "N")] = Field(
-        200.0, description="the force sensor's range (SensorOutOfRange beyond it)"
-    )
-    max_sample_age_ms: Annotated[float, within(0.1, 1000.0, "ms")] = Field(
-        5.0, description="oldest sample accepted (StaleSample)"
-    )
-    device_timeout_ms: Annotated[float, within(1.0, 10_000.0, "ms")] = Field(
-        20.0, description="longest silence of the device (DeviceLinkLost)"
-    )
-    session_timeout_ms: Annotated[float, within(10.0, 60_000.0, "ms")] = Field(
-        1000.0, description="longest silence of the session layer while running (SessionSilent)"
-    )
-    small_force_n: Annotated[float, within(0.0, 50.0, "N")] = Field(
-        3.0, description="a start or resume needs both handles under this force"
-    )
-    wall_margin_mm: Annotated[float, within(1.0, 500.0, "mm")] = Field(
-        30.0, description="the hard wall is the subject's boundary grown by this"
-    )
+    The robot's own limits belong to the bench (:class:`~rehabarm.setup.BenchLimits`, the
+    setup file's ``[limits]``); a protocol may tighten any of them, never loosen one
+    (:meth:`Protocol.limits_on`). A limit left out is the bench's.
+    """,
+)
 
-    @model_validator(mode="after")
-    def _ordered(self) -> LimitSettings:
-        if not self.max_force_n < self.sensor_range_n:
-            raise FieldCheckError(
-                "max_force_n",
-                f"expected below sensor_range_n ({self.sensor_range_n:g} N): a force beyond "
-                "the sensor's range cannot be measured",
-                self.max_force_n,
+#: The causes a protocol may let the runner retry by itself (every one but the e-stop).
+RETRYABLE = tuple(c for c in _core.fault_causes() if c != "EStop")
+
+
+def _retryable(causes: tuple[str, ...] | None) -> tuple[str, ...] | None:
+    if causes is None:
+        return None
+    for cause in causes:
+        if cause not in RETRYABLE:
+            hint = " (an e-stop is never retried by itself)" if cause == "EStop" else ""
+            raise ValueError(
+                f"{cause!r} is not a cause to retry{hint}: expected any of {RETRYABLE}"
             )
-        if not self.small_force_n < self.max_force_n:
-            raise FieldCheckError(
-                "small_force_n",
-                f"expected below max_force_n ({self.max_force_n:g} N)",
-                self.small_force_n,
-            )
-        return self
+    return tuple(causes)
 
-    def core_limits(self) -> tuple[float, float, float, float, float, float, float]:
-        """SI limits in the core's order: max force [N], max speed [m/s], sensor range [N],
-        max sample age [s], device timeout [s], session timeout [s], small force [N]."""
-        return (
-            self.max_force_n,
-            self.max_speed_mm_s * 1e-3,
-            self.sensor_range_n,
-            self.max_sample_age_ms * 1e-3,
-            self.device_timeout_ms * 1e-3,
-            self.session_timeout_ms * 1e-3,
-            self.small_force_n,
+
+class RecoverySettings(ConfigModel):
+    """What the runner does after a fault (docs/safety.md, "After a fault").
+
+    The faulted round ends and is stored as ``faulted``. A cause in ``auto_retry`` is reset by
+    the runner itself once it is gone; in silico the round then runs again at once, on a real
+    robot the robot holds until the operator's resume (the dashboard): motion never restarts
+    by itself on a robot. Any other cause waits for the operator's reset and resume, or, with
+    no operator (the command line), ends the session.
+    """
+
+    auto_retry: Annotated[tuple[str, ...] | None, Strict(False), AfterValidator(_retryable)] = (
+        Field(
+            None,
+            description="causes the runner resets by itself; default: every cause but the e-stop "
+            "in silico, none on a robot",
         )
+    )
+    attempts: Annotated[int, within(1, 10, "attempts")] = Field(
+        2, description="times a round may run: after its last attempt faults, the session ends"
+    )
 
-    @property
-    def wall_margin_m(self) -> float:
-        """The hard wall's margin [m]."""
-        return self.wall_margin_mm * 1e-3
+    def retries(self, cause: str, in_silico: bool) -> bool:
+        """Whether the runner resets `cause` by itself (`in_silico`: a simulated robot)."""
+        if cause == "EStop":
+            return False
+        if self.auto_retry is None:
+            return in_silico
+        return cause in self.auto_retry
 
 
 class CouplingSettings(ConfigModel):
@@ -442,7 +446,10 @@ class Protocol(ConfigModel):
     eta: EtaSettings = Field(default_factory=EtaSettings)
     difficulty: DifficultySettings = Field(default_factory=DifficultySettings)
     indicators: IndicatorSettings = Field(default_factory=IndicatorSettings)
-    limits: LimitSettings = Field(default_factory=LimitSettings)
+    limits: LimitSettings = Field(  # type: ignore[valid-type]  # made by optional_fields
+        default_factory=LimitSettings, description="at most the robot's (the bench's) limits"
+    )
+    recovery: RecoverySettings = Field(default_factory=RecoverySettings)
     coupling: CouplingSettings = Field(default_factory=CouplingSettings)
     phases: list[Phase] = Field(min_length=1, description="the phases, run in order")
 
@@ -464,13 +471,52 @@ class Protocol(ConfigModel):
                 f"expected within eta.eta_range_per_m2 [{lo:g}, {hi:g}] (1/m^2)",
                 self.field.eta0_per_m2,
             )
-        if self.coupling.max_force_n > self.limits.max_force_n:
+        cap = self.limits.max_force_n
+        if cap is not None and self.coupling.max_force_n > cap:
             raise FieldCheckError(
                 ("coupling", "max_force_n"),
-                f"expected at most limits.max_force_n ({self.limits.max_force_n:g} N)",
+                f"expected at most limits.max_force_n ({cap:g} N)",
                 self.coupling.max_force_n,
             )
         return self
+
+    def limits_on(self, bench: BenchLimits) -> BenchLimits:
+        """The limits this protocol runs with on a robot of limits `bench`: the bench's, each
+        tightened where the protocol gives one; and every k it may set within the robot's.
+
+        Raises
+        ------
+        ConfigError
+            Naming the protocol's field that asks for more than the robot allows, its value and
+            the robot's cap: before anything is stored or moves.
+        """
+        source = f"protocol {self.name}"
+        limits = bench.tightened(self.limits.model_dump(), source, "limits.")
+        ks: list[tuple[str, float]] = [
+            (f"phases.{i}.k", p.k) for i, p in enumerate(self.phases) if p.k is not None
+        ]
+        if self.difficulty_levels():
+            ks += [
+                ("difficulty.k0", self.difficulty.k0),
+                ("difficulty.controller.k_range", self.difficulty.controller.k_range[1]),
+            ]
+        for name, k in ks:
+            if k > limits.max_k:
+                raise ConfigError(
+                    source,
+                    name,
+                    k,
+                    f"at most the robot's largest admittance, limits.max_k = {limits.max_k:g} "
+                    "(m/s)/N",
+                )
+        if self.coupling.max_force_n > limits.max_force_n:
+            raise ConfigError(
+                source,
+                "coupling.max_force_n",
+                self.coupling.max_force_n,
+                f"at most the robot's limits.max_force_n ({limits.max_force_n:g} N)",
+            )
+        return limits
 
     def phase(self, name: str) -> Phase:
         """The phase called `name`."""

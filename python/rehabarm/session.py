@@ -8,10 +8,14 @@ length and collects its samples. Between rounds it measures the indicators of a 
 on boundary traces (Eq 8-11, :class:`~rehabarm.constraint.EtaLearner`) or difficulty control on
 reaches (Eq 20-26, one :class:`~rehabarm.difficulty.DifficultyController` per level and side).
 
-Safety: a fault of the supervisor ends the round as ``faulted`` (an event with its cause and
-values); the runner resets the supervisor once the cause is gone and runs the round again, once;
-a second fault, or a reset refused, aborts the session (:class:`~rehabarm.errors.SessionError`,
-stored as aborted with its reason). Every finished round is stored at once (:mod:`rehabarm.store`).
+Safety (:mod:`rehabarm.recovery`): a fault of the supervisor ends the round as ``faulted`` (an
+event with its cause, its values and the time it took effect). The runner resets a cause the
+protocol lets it retry once the cause is gone and, in silico, runs the round again; on a robot,
+and after an e-stop always, the robot holds until the operator's reset and resume, or the
+session ends. A round whose last attempt faults aborts the session
+(:class:`~rehabarm.errors.SessionError`, stored as aborted with its reason). Every finished
+round is stored at once (:mod:`rehabarm.store`). The limits are the bench's, tightened by the
+protocol (:meth:`~rehabarm.protocol.Protocol.limits_on`), checked before anything is stored.
 
 The RBF networks' pre-training data (the paper's 1,200 groups from earlier sessions) comes from
 earlier rounds given by the caller (``history``: the stored rounds of earlier sessions), from
@@ -21,7 +25,6 @@ protocol), or from both.
 
 from __future__ import annotations
 
-import threading
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -34,7 +37,7 @@ from numpy.typing import NDArray
 
 from rehabarm import __version__
 from rehabarm.constraint import EtaLearner, RepulsiveField
-from rehabarm.control import LIMIT_KEYS, ControlLoop
+from rehabarm.control import ControlLoop, parse_device
 from rehabarm.desired import DesiredIndicators
 from rehabarm.difficulty import DifficultyController
 from rehabarm.errors import CommandRefusedError, InputError, SessionError
@@ -50,9 +53,10 @@ from rehabarm.plan import (
 from rehabarm.pretrain import Groups, stored_groups, sweep_plan
 from rehabarm.protocol import Phase, Protocol
 from rehabarm.records import INDICATOR_KEYS, SAMPLE_SCHEMA, EventRecord, RoundRecord, SideRound
+from rehabarm.recovery import Operator
 from rehabarm.setup import Setup
 from rehabarm.sim import REST
-from rehabarm.subject import SIDES, Subject
+from rehabarm.subject import SIDES, Subject, fm_ue_per_side
 from rehabarm.workspace import Workspace, build_workspaces
 
 __all__ = ["SessionResult", "SessionRunner"]
@@ -87,11 +91,13 @@ class SessionRunner:
     protocol : Protocol
     subject, setup : Subject, Setup
     device : "sim" or "udp://HOST:PORT"
+        Checked here (:func:`~rehabarm.control.parse_device`), before anything is stored.
     store : rehabarm.store.Store, optional
         Where the session, its rounds, events and samples go as they happen.
     fm_ue : float or per side
-        Fugl-Meyer score of the virtual subject (66: healthy); the side with the lower score is
-        the affected one (it follows in mirror tasks).
+        Fugl-Meyer score of the virtual subject (66: healthy): a number is the affected side's
+        (the other scores 66). The affected side is the subject's (``affected_side``: it
+        follows in mirror tasks); scores that make another side the weaker are refused.
     effort_n : float, optional
         The virtual subject's comfortable effort F_c [N] before impairment (default: the one
         calibrated to the paper's subjects, docs/guide/simulation.md); also in pre-training.
@@ -106,11 +112,13 @@ class SessionRunner:
     realtime : bool
         Run a simulated session in real time (to watch it live); a robot always runs so.
     live : callable(kind, data), optional
-        Told as things happen: ("samples", columns of a part of a round), ("round", its
-        RoundRecord), ("event", an EventRecord), ("state", {"round", "of", "phase"}).
+        Told as things happen: ("samples", columns of a part of a round, or of a wait between
+        rounds with "round" None), ("round", its RoundRecord), ("event", an EventRecord),
+        ("state", {"round", "of", "phase"}).
     operator : bool
-        An operator is there (the dashboard): after an e-stop the session waits for their
-        reset (:meth:`command`) or stop instead of ending.
+        An operator is there (the dashboard): after a fault that needs one (an e-stop always)
+        the session waits for their reset and resume (:meth:`command`) or stop instead of
+        ending.
     """
 
     def __init__(
@@ -140,12 +148,13 @@ class SessionRunner:
         self.protocol = protocol
         self.subject = subject
         self.setup = setup or Setup()
+        self.in_silico = parse_device(device)[0] == "sim"  # a bad address fails here
         self.device = device
+        self.limits = protocol.limits_on(self.setup.limits)  # looser than the robot's: refused
         self.store = store
         self.protocol_text = protocol_text
         self.subject_name = subject_name or f"subject-{subject.height_mm:.0f}mm"
-        scores = fm_ue if isinstance(fm_ue, Mapping) else {s: float(fm_ue) for s in SIDES}
-        self.fm_ue = {s: float(scores[s]) for s in SIDES}
+        self.fm_ue = fm_ue_per_side(subject.affected_side, fm_ue)
         self.effort_n = effort_n
         self.eta0 = dict(eta0 or {s: protocol.field.eta0_per_m2 for s in SIDES})
         for s in SIDES:  # an eta0 out of range fails here, before the store or the robot
@@ -158,19 +167,15 @@ class SessionRunner:
         self.history = list(history)
         self.keep_samples = keep_samples
         self.progress = progress
-        self.realtime = realtime or device != "sim"
+        self.realtime = realtime or not self.in_silico
         self.live = live
-        self.operator = operator
-        self.loop: ControlLoop | None = None  #: the running loop (for an operator's commands)
-        self._stop_requested = threading.Event()
-        self._resume = threading.Event()
+        self.operator = Operator(present=operator)
+        self.loop: ControlLoop | None = None  #: the running loop
         self.rounds = plan_rounds(protocol, self.workspaces)
         self._writer: Any = None
         self._timing: dict[str, float] = {}
         self._kept: list[pa.Table] = []
-        lo = min(self.fm_ue.values())
-        affected = [s for s in SIDES if self.fm_ue[s] == lo and self.fm_ue[s] < 66.0]
-        self.affected_side = affected[0] if len(affected) == 1 else None
+        self.affected_side = None if subject.affected_side == "none" else subject.affected_side
 
     # -- the loop ---------------------------------------------------------------------------
     def _loop(
@@ -203,8 +208,7 @@ class SessionRunner:
             d0_m=p.field.d0_m,
             gain_nm=p.field.gain_nm,
             ramp_s=p.field.ramp_s,
-            wall_margin_mm=p.limits.wall_margin_mm,
-            limits=dict(zip(LIMIT_KEYS, p.limits.core_limits(), strict=True)),
+            limits=self.limits,
             coupling=(p.coupling.stiffness_n_m, p.coupling.damping_ns_m, p.coupling.max_force_n),
         )
 
@@ -218,23 +222,26 @@ class SessionRunner:
 
     def _run_ticks(
         self, loop: ControlLoop, ticks: int, sink: Callable[[Columns], None] | None = None
-    ) -> Columns:
+    ) -> tuple[Columns, list[dict[str, Any]]]:
         """Run `ticks` ticks: granted at once (stepped), or in real time, draining every
-        20 ms with a heartbeat. Each part goes to `sink` as it arrives (to the store: a crash
-        loses at most what the writer had not flushed)."""
+        20 ms with a heartbeat and ending early at a fault. Each part goes to `sink` as it
+        arrives (to the store: a crash loses at most what the writer had not flushed). The
+        rows and the faults raised meanwhile."""
         if loop.mode == "stepped":
             with self._timed("loop_s"):
                 rows = loop.advance(ticks)
             if sink is not None:
                 sink(rows)
-            return rows
+            return rows, loop.faults()
         parts: list[Columns] = []
+        faults: list[dict[str, Any]] = []
         got, until = 0, time.monotonic() + ticks / loop.rate_hz + 1.0
-        while got < ticks and time.monotonic() < until:
+        while got < ticks and not faults and time.monotonic() < until:
             time.sleep(0.02)
             with self._timed("loop_s"):
                 loop.heartbeat()
                 part = loop.drain()
+                faults = loop.faults()
             if len(part["t_s"]) == 0:
                 continue
             got += len(part["t_s"])
@@ -243,35 +250,30 @@ class SessionRunner:
                 sink(part)
         if not parts:
             raise SessionError("the loop sent no telemetry: is the device talking?")
-        return {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+        return {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}, faults
+
+    def _idle(self, loop: ControlLoop, result: SessionResult, index: int) -> None:
+        """While the robot holds between rounds: the heartbeat, the live view told, and each
+        fault raised meanwhile (another e-stop) recorded."""
+        loop.heartbeat()
+        part = loop.advance(1) if loop.mode == "stepped" else loop.drain()
+        if len(part["t_s"]):
+            self._tell("samples", {"round": None, **part})
+        self._record_faults(result, loop.faults(), index)
 
     def _tell(self, kind: str, data: Any) -> None:
         if self.live is not None:
             self.live(kind, data)
 
     def command(self, name: str) -> str:
-        """An operator's command to the running loop: pause, resume, estop or reset (a reset
-        after an e-stop also lets the waiting session go on). Thread-safe."""
-        if name not in ("pause", "resume", "estop", "reset"):
-            raise InputError(f"command {name!r}: expected pause, resume, estop or reset")
-        loop = self.loop
-        if loop is None:
-            raise SessionError("no session is running")
-        if name == "reset":
-            self._resume.set()
-            return "reset requested"
-        return loop.command(name)
+        """An operator's command: pause, resume, estop or reset; the supervisor's state after
+        it (:meth:`rehabarm.recovery.Operator.command`, which also says when). Thread-safe."""
+        return self.operator.command(name)[0]
 
     def stop(self) -> None:
-        """Ask the session to stop after the current round (stored as aborted: stopped by the
-        operator). Thread-safe."""
-        self._stop_requested.set()
-        self._resume.set()
-
-    def _start(self, loop: ControlLoop) -> None:
-        self._run_ticks(loop, 1)  # a first sample for the supervisor
-        loop.command("arm")
-        loop.command("start")
+        """Ask the session to stop after the current round, or now if it waits for the
+        operator (stored as aborted: stopped by the operator). Thread-safe."""
+        self.operator.stop()
 
     # -- the session ------------------------------------------------------------------------
     def run(self) -> SessionResult:
@@ -292,10 +294,11 @@ class SessionRunner:
         self._writer = self.store.sample_writer(session_id) if self.store is not None else None
         self._kept = []
         self.loop = loop
+        self.operator.attach(loop)  # an e-stop latched while preparing reaches it now
         try:
-            self._start(loop)
+            self._start(loop, result)
             for planned in self.rounds:
-                if self._stop_requested.is_set():
+                if self.operator.stopped:
                     raise SessionError("stopped by the operator")
                 self._tell(
                     "state",
@@ -312,6 +315,7 @@ class SessionRunner:
             if not isinstance(exc, SessionError):
                 raise
         finally:
+            self.operator.attach(None)
             self.loop = None
             try:
                 loop.close()  # its warnings (no real-time priority) never skip what follows
@@ -341,6 +345,7 @@ class SessionRunner:
         setup_id = self.store.ensure_setup(self.setup.model_dump(mode="json"))
         config = {
             "protocol": self.protocol.resolved(),
+            "limits": self.limits.model_dump(mode="json"),
             "subject": self.subject.model_dump(mode="json"),
             "setup": self.setup.model_dump(mode="json"),
             "device": self.device,
@@ -404,12 +409,15 @@ class SessionRunner:
         controllers: Mapping[tuple[int, str], DifficultyController],
         result: SessionResult,
     ) -> None:
-        """Run a planned round, once more after a fault; store each attempt as a round."""
+        """Run a planned round; after a fault recover (:meth:`_recover`) and run it again, up
+        to the protocol's attempts; store each attempt as a round."""
         phase = planned.phase
         k = {s: self._initial_k(planned, controllers, s) for s in SIDES}
         eta = {s: learners[s].eta_ for s in SIDES}
-        for attempt in (1, 2):
+        attempts = self.protocol.recovery.attempts
+        for attempt in range(1, attempts + 1):
             index = len(result.rounds)
+            self._ensure_running(loop, result, index)
             t0 = result.simulated_s
             for side in SIDES:
                 loop.set_levels(side, k[side], eta[side])
@@ -417,30 +425,28 @@ class SessionRunner:
             loop.set_coupling(leader if phase.is_mirror else None)
             if loop.mode != "stepped":
                 loop.drain()  # real time: what came between rounds belongs to no round
-            self._resume.clear()  # an operator's reset from now on counts, even mid-round
             loop.begin_round(planned.index)
-            rows = self._run_ticks(
+            rows, faults = self._run_ticks(
                 loop, round(planned.duration_s * loop.rate_hz), self._sink(index)
             )
-            result.simulated_s += planned.duration_s
-            faults = loop.faults()
             if not faults:
+                result.simulated_s += planned.duration_s
                 sides = {
                     s: self._side(rows, planned, s, k[s], eta[s], learners, controllers, result)
                     for s in SIDES
                 }
                 self._finish(result, planned, index, t0, "done", sides)
                 return
-            for f in faults:
-                values = {key: v for key, v in f.items() if key not in ("time_s", "cause")}
-                self._event(result, EventRecord(f["time_s"], index, "fault", f["cause"], values))
+            ran_s = len(rows["t_s"]) / loop.rate_hz  # a real-time round ends at its fault
+            result.simulated_s += ran_s
+            self._record_faults(result, faults, index)
             sides = {s: SideRound(k=k[s], eta_per_m2=eta[s]) for s in SIDES}
-            self._finish(result, planned, index, t0, "faulted", sides)
-            if attempt == 2:
-                raise SessionError(
-                    f"round {index} ({phase.name}) faulted twice: {faults[0]['cause']}"
-                )
-            self._recover(loop, planned, faults[0]["cause"])
+            self._finish(result, planned, index, t0, "faulted", sides, ran_s)
+            cause = faults[0]["cause"]
+            if attempt == attempts:
+                times = {1: "", 2: " twice"}.get(attempts, f" {attempts} times")
+                raise SessionError(f"round {index} ({phase.name}) faulted{times}: {cause}")
+            self._recover(loop, cause, f"round {index}: fault {cause}", result, index)
 
     def _sink(self, index: int) -> Callable[[Columns], None]:
         """Where a round's samples go as they arrive: the store's writer, and memory."""
@@ -467,6 +473,7 @@ class SessionRunner:
         t0: float,
         status: str,
         sides: dict[str, SideRound],
+        duration_s: float | None = None,
     ) -> None:
         record = RoundRecord(
             index=index,
@@ -474,7 +481,7 @@ class SessionRunner:
             task=planned.phase.task,
             level=planned.level,
             started_s=t0,
-            duration_s=planned.duration_s,
+            duration_s=planned.duration_s if duration_s is None else duration_s,
             status=status,  # type: ignore[arg-type]
             sides=sides,
         )
@@ -485,29 +492,79 @@ class SessionRunner:
                 self._writer.flush()
                 self.store.finish_round(result.session_id, record)
 
-    def _recover(self, loop: ControlLoop, planned: PlannedRound, cause: str) -> None:
-        """Back to running after a fault: never on its own after an e-stop (an operator
-        resets, or the session ends)."""
-        if cause == "EStop":
-            if not self.operator:
-                raise SessionError(f"round {planned.index}: e-stop")
-            # a reset or a stop asked before this wait began (while the round ran out) counts
-            while not self._resume.wait(0.05) and not self._stop_requested.is_set():
-                loop.heartbeat()
-                loop.drain()
-            if self._stop_requested.is_set():
-                raise SessionError("stopped by the operator after an e-stop")
-        loop.begin_round(LET_GO_ROUND)  # the round is over: the person lets the handles go
+    def _record_faults(
+        self, result: SessionResult, faults: list[dict[str, Any]], index: int
+    ) -> None:
+        """Each fault as an event of round `index`, at the time it took effect."""
+        for f in faults:
+            values = {key: v for key, v in f.items() if key not in ("time_s", "cause")}
+            self._event(result, EventRecord(f["time_s"], index, "fault", f["cause"], values))
+
+    def _start(self, loop: ControlLoop, result: SessionResult) -> None:
+        """Arm and start after a first sample. A fault before it (an e-stop latched while
+        preparing, the robot's e-stop input) is recovered from like any other; a check that
+        fails (the refusal names it) ends the session before anything moves."""
+        _, faults = self._run_ticks(loop, 1)
+        if faults or loop.command("status") == "fault":
+            self._record_faults(result, faults, 0)
+            cause = faults[0]["cause"] if faults else "EStop"
+            self._recover(loop, cause, f"before the first round: fault {cause}", result, 0)
+            return
         try:
-            loop.command("reset")
-            self._run_ticks(loop, 1)
             loop.command("arm")
             self._start_when_released(loop)
         except CommandRefusedError as exc:
-            raise SessionError(
-                f"round {planned.index}: fault {cause}, and the supervisor refused to resume "
-                f"({exc})"
-            ) from None
+            raise SessionError(f"the robot cannot start: {exc}") from None
+
+    def _ensure_running(self, loop: ControlLoop, result: SessionResult, index: int) -> None:
+        """Before round `index`: a fault latched between rounds (an e-stop) is recorded and
+        recovered from; a pause waits for the operator's resume."""
+        faults = loop.faults()
+        state = loop.command("status")
+        if faults or state == "fault":
+            self._record_faults(result, faults, index)
+            cause = faults[0]["cause"] if faults else "EStop"
+            self._recover(loop, cause, f"before round {index}: fault {cause}", result, index)
+        elif state == "paused":
+            why = f"paused before round {index}"
+            self.operator.wait_for_resume(loop, why, lambda: self._idle(loop, result, index))
+
+    def _recover(
+        self, loop: ControlLoop, cause: str, why: str, result: SessionResult, index: int
+    ) -> None:
+        """Back to running after a fault (:mod:`rehabarm.recovery`): the runner resets a cause
+        the protocol lets it retry and, in silico only, starts again; otherwise, and on a robot
+        always, the robot holds until the operator resumes, or the session ends."""
+        loop.begin_round(LET_GO_ROUND)  # the round is over: the person lets the handles go
+        if self.protocol.recovery.retries(cause, self.in_silico):
+            _, time_s = self._reset_when_gone(loop, why)
+            self._event(result, EventRecord(time_s, index, "session", "Reset", {"cause": cause}))
+            if self.in_silico:
+                self._run_ticks(loop, 1)
+                try:
+                    loop.command("arm")
+                    self._start_when_released(loop)
+                except CommandRefusedError as exc:
+                    raise SessionError(
+                        f"{why}, and the supervisor refused to resume ({exc})"
+                    ) from None
+                return
+            why += " (reset by the runner; the robot holds until the operator resumes)"
+        self.operator.wait_for_resume(loop, why, lambda: self._idle(loop, result, index))
+
+    def _reset_when_gone(
+        self, loop: ControlLoop, why: str, within_s: float = 3.0
+    ) -> tuple[str, float]:
+        """Reset once the fault's cause is gone, trying every 100 ms for `within_s`."""
+        waited = 0.0
+        while True:
+            try:
+                return loop.command_timed("reset")
+            except CommandRefusedError as exc:
+                if waited >= within_s or self.operator.stopped:
+                    raise SessionError(f"{why}, and its cause did not go ({exc})") from None
+            self._run_ticks(loop, round(0.1 * loop.rate_hz))
+            waited += 0.1
 
     def _start_when_released(self, loop: ControlLoop, within_s: float = 3.0) -> None:
         """Start once the small-force check passes (the hands have let go), within `within_s`."""
@@ -519,7 +576,9 @@ class SessionRunner:
             except CommandRefusedError:
                 if waited >= within_s:
                     raise
-            self._run_ticks(loop, round(0.1 * loop.rate_hz))
+            _, faults = self._run_ticks(loop, round(0.1 * loop.rate_hz))
+            if faults:  # a fault meanwhile (an e-stop): starting is refused from now on
+                raise CommandRefusedError(f"start refused: fault {faults[0]['cause']}")
             waited += 0.1
 
     def _side(
@@ -650,14 +709,20 @@ class SessionRunner:
         data: Groups = {}
         still = broken = 0
         try:
-            self._start(loop)
+            self._run_ticks(loop, 1)  # a first sample for the supervisor
+            loop.command("arm")
+            loop.command("start")
             for planned, kk in zip(sweep, ks, strict=True):
                 for j, side in enumerate(SIDES):
                     loop.set_levels(side, float(kk[j]), self.eta0[side])
                 loop.begin_round(planned.index)
-                rows = self._run_ticks(loop, round(planned.duration_s * loop.rate_hz))
-                if loop.faults():
-                    self._recover(loop, planned, "pre-training")
+                rows, faults = self._run_ticks(loop, round(planned.duration_s * loop.rate_hz))
+                if faults:  # in silico: reset and go on with the next round of the sweep
+                    loop.begin_round(LET_GO_ROUND)
+                    self._reset_when_gone(loop, f"pre-training: fault {faults[0]['cause']}")
+                    self._run_ticks(loop, 1)
+                    loop.command("arm")
+                    self._start_when_released(loop)
                     continue
                 want = self._want(planned.phase)
                 t = rows["t_s"] - rows["t_s"][0]

@@ -1,4 +1,4 @@
-"""The bench: device geometry of Eq 1-2, handle height and each handle's travel.
+"""The bench: device geometry of Eq 1-2, handle height, each handle's travel, the robot's limits.
 
 Device frame (``device``; the paper's OGC): origin at the centre of the table, at the height of
 the handles' nominal centre (``la_mm`` above the table top); x towards the subject's right
@@ -9,6 +9,10 @@ within reach: the shoulders sit at y = 0.5 D1 + D3 > 0, on the subject's side of
 
 Defaults describe a standing 1765 mm subject at a table like the paper's bench; measure and set
 the real values of a bench (and D4 for each subject) in a setup file.
+
+The robot's safety limits (:class:`BenchLimits`) belong to the bench too: the supervisor checks
+them every tick (docs/safety.md), and a protocol may tighten them, never loosen them
+(:meth:`rehabarm.protocol.Protocol.limits_on`).
 """
 
 from __future__ import annotations
@@ -18,10 +22,124 @@ from typing import Annotated
 import numpy as np
 from pydantic import Field, model_validator
 
-from rehabarm.config import ConfigModel, Range, range_within, within
+from rehabarm.config import ConfigModel, FieldCheckError, Range, range_within, within
+from rehabarm.errors import ConfigError
 from rehabarm.subject import Side, Subject, check_side
 
-__all__ = ["HandleTravel", "Setup", "Travel"]
+__all__ = ["BenchLimits", "HandleTravel", "Setup", "Travel"]
+
+
+class BenchLimits(ConfigModel):
+    """The robot's own safety limits, which the supervisor checks every tick (docs/safety.md).
+
+    They belong to the bench (its setup file): a protocol may only tighten them. Every limit is
+    an upper bound, so tighter is smaller. The defaults are choices for an end-effector robot
+    like the paper's (which states none): measure and set those of a real robot.
+    """
+
+    max_force_n: Annotated[float, within(1.0, 500.0, "N")] = Field(
+        80.0, description="largest force on a handle before a ForceLimit fault"
+    )
+    max_speed_mm_s: Annotated[float, within(1.0, 5000.0, "mm/s")] = Field(
+        1000.0, description="largest handle speed before a SpeedLimit fault"
+    )
+    sensor_range_n: Annotated[float, within(1.0, 5000.0, "N")] = Field(
+        200.0, description="the force sensor's range (SensorOutOfRange beyond it)"
+    )
+    max_sample_age_ms: Annotated[float, within(0.1, 1000.0, "ms")] = Field(
+        5.0,
+        description="largest lateness of a sample against the robot's learnt clock offset "
+        "(StaleSample)",
+    )
+    clock_tolerance_ms: Annotated[float, within(0.1, 1000.0, "ms")] = Field(
+        5.0, description="largest lead of the robot's clock against its learnt offset (ClockDrift)"
+    )
+    max_clock_drift_ppm: Annotated[float, within(0.0, 10_000.0, "ppm")] = Field(
+        200.0,
+        description="drift of the robot's clock against the host's that the offset follows "
+        "(two quartz clocks: tens of ppm)",
+    )
+    device_timeout_ms: Annotated[float, within(1.0, 10_000.0, "ms")] = Field(
+        20.0, description="longest silence of the device (DeviceLinkLost)"
+    )
+    session_timeout_ms: Annotated[float, within(10.0, 60_000.0, "ms")] = Field(
+        1000.0, description="longest silence of the session layer while running (SessionSilent)"
+    )
+    small_force_n: Annotated[float, within(0.0, 50.0, "N")] = Field(
+        3.0, description="a start or resume needs both handles under this force"
+    )
+    wall_margin_mm: Annotated[float, within(1.0, 500.0, "mm")] = Field(
+        30.0, description="the hard wall is the subject's boundary grown by this"
+    )
+    max_k: Annotated[float, within(0.001, 10.0, "(m/s)/N")] = Field(
+        0.2,
+        description="largest admittance k of a handle (the paper's largest is 0.12): at k, a "
+        "push of F newtons moves the handle at k F m/s",
+    )
+
+    @model_validator(mode="after")
+    def _ordered(self) -> BenchLimits:
+        if not self.max_force_n < self.sensor_range_n:
+            raise FieldCheckError(
+                "max_force_n",
+                f"expected below sensor_range_n ({self.sensor_range_n:g} N): a force beyond "
+                "the sensor's range cannot be measured",
+                self.max_force_n,
+            )
+        if not self.small_force_n < self.max_force_n:
+            raise FieldCheckError(
+                "small_force_n",
+                f"expected below max_force_n ({self.max_force_n:g} N)",
+                self.small_force_n,
+            )
+        return self
+
+    def core(self) -> dict[str, float]:
+        """The supervisor's limits in SI, by the names the core takes (docs/safety.md)."""
+        return {
+            "max_force_n": self.max_force_n,
+            "max_speed_m_s": self.max_speed_mm_s * 1e-3,
+            "sensor_range_n": self.sensor_range_n,
+            "max_sample_age_s": self.max_sample_age_ms * 1e-3,
+            "clock_tolerance_s": self.clock_tolerance_ms * 1e-3,
+            "max_clock_drift": self.max_clock_drift_ppm / 1e6,
+            "device_timeout_s": self.device_timeout_ms * 1e-3,
+            "session_timeout_s": self.session_timeout_ms * 1e-3,
+            "small_force_n": self.small_force_n,
+        }
+
+    @property
+    def wall_margin_m(self) -> float:
+        """The hard wall's margin [m]."""
+        return self.wall_margin_mm * 1e-3
+
+    def tightened(self, asked: dict[str, float | None], source: str, prefix: str) -> BenchLimits:
+        """These limits with each value of `asked` that is given (not None) in its place.
+
+        A value over the robot's own is refused: :class:`~rehabarm.errors.ConfigError` naming
+        ``source``, the field (``prefix`` + its name), the value and the robot's cap.
+        """
+        given = {name: value for name, value in asked.items() if value is not None}
+        for name, value in given.items():
+            cap = getattr(self, name)
+            if value > cap:
+                unit = next((u for suffix, u in _UNITS if name.endswith(suffix)), "")
+                raise ConfigError(
+                    source,
+                    f"{prefix}{name}",
+                    value,
+                    f"at most the robot's cap, {cap:g} {unit} (the bench's limits.{name}): a "
+                    "protocol may tighten the robot's limits, never loosen them",
+                )
+        try:
+            return BenchLimits.from_mapping({**self.model_dump(), **given}, source)
+        except ConfigError as exc:  # an order broken by the values given (max_force_n ...)
+            raise ConfigError(source, f"{prefix}{exc.field}", exc.value, exc.expected) from None
+
+
+#: A limit's unit by the end of its name (the first that matches).
+_UNITS = (("_mm_s", "mm/s"), ("_ms", "ms"), ("_mm", "mm"), ("_ppm", "ppm"), ("_n", "N"),
+          ("_k", "(m/s)/N"))  # fmt: skip
 
 
 class HandleTravel(ConfigModel):
@@ -81,6 +199,9 @@ class Setup(ConfigModel):
         150.0, description="handle centre above the table top during planar tasks"
     )
     travel: Travel = Field(default_factory=Travel, description="each handle's travel")
+    limits: BenchLimits = Field(
+        default_factory=BenchLimits, description="the robot's safety limits (docs/safety.md)"
+    )
 
     @model_validator(mode="after")
     def _handle_plane_reachable(self) -> Setup:

@@ -13,7 +13,8 @@ Rounds, with the paper's targets (left [-400, 200] and [-230, 50] mm, right mirr
   (the subject's habit of staying clear of the edge), left anticlockwise as seen from above,
   right mirrored, at ``trace_speed_mm_s``.
 
-The hard wall of the supervisor is the workspace boundary grown by ``wall_margin_mm``.
+The hard wall of the supervisor is the workspace boundary grown by the bench's
+``limits.wall_margin_mm``.
 """
 
 from __future__ import annotations
@@ -156,7 +157,6 @@ def simulate(
     trace_inset_mm: float = 20.0,
     trace_speed_mm_s: float = 100.0,
     fm_ue: float | Mapping[str, float] = 66.0,
-    wall_margin_mm: float = 30.0,
     workspaces: Mapping[str, Workspace] | None = None,
     samples: int = 200_000,
 ) -> SimResult:
@@ -166,6 +166,9 @@ def simulate(
     ----------
     fm_ue : float or {"left": ..., "right": ...}
         Fugl-Meyer upper-extremity score of the virtual subject (66: healthy).
+    setup : Setup
+        The bench, the simulated robot's limits (``setup.limits``) among it: k at most its
+        ``max_k``, the hard wall its ``wall_margin_mm`` beyond each workspace.
     workspaces : mapping side -> Workspace, optional
         Built from `subject` and `setup` (with `samples`) when not given.
     """
@@ -174,13 +177,12 @@ def simulate(
     if not (isinstance(rounds, int) and 1 <= rounds <= 10_000):
         raise InputError(f"rounds = {rounds!r}: expected an integer in [1, 10000]")
     for name, value, lo, hi in [
-        ("k", k, 0.0, 10.0),
+        ("k", k, 0.0, setup.limits.max_k),
         ("eta", eta, 1.0, 1e5),
         ("duration_s", duration_s, 0.1, 60.0),
         ("rest_s", rest_s, 0.0, 60.0),
         ("trace_speed_mm_s", trace_speed_mm_s, 1.0, 1000.0),
         ("trace_inset_mm", trace_inset_mm, 0.0, 200.0),
-        ("wall_margin_mm", wall_margin_mm, 1, 500),
     ]:
         if not (np.isfinite(value) and lo <= value <= hi):
             raise InputError(f"{name} = {value!r}: expected {lo:g} <= {name} <= {hi:g}")
@@ -212,7 +214,7 @@ def simulate(
         else:
             length = max(len(tasks[s][r][1]) for s in SIDES) * 0.01  # segments of 10 mm
             durations.append(0.2 + length / (trace_speed_mm_s * 1e-3) + rest_s)
-    bench = core_bench(spaces, setup, wall_margin_mm)
+    bench = core_bench(spaces, setup, setup.limits.wall_margin_mm)
     out: dict[str, Any] = _core.simulate(
         bench["boundaries"],
         bench["references"],
@@ -226,6 +228,7 @@ def simulate(
         [eta, eta],
         [scores["left"], scores["right"]],
         seed,
+        setup.limits.core(),
     )
     return SimResult(
         round=np.asarray(out["round"]),

@@ -12,6 +12,7 @@ goniometry overrides them per joint and side.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Annotated, Literal
 
 import numpy as np
@@ -20,7 +21,16 @@ from pydantic import Field, model_validator
 from rehabarm.config import ConfigModel, Range, range_within, within
 from rehabarm.errors import InputError
 
-__all__ = ["JOINTS", "SIDES", "JointRanges", "Side", "SideRanges", "Subject", "check_side"]
+__all__ = [
+    "JOINTS",
+    "SIDES",
+    "JointRanges",
+    "Side",
+    "SideRanges",
+    "Subject",
+    "check_side",
+    "fm_ue_per_side",
+]
 
 Side = Literal["left", "right"]
 SIDES: tuple[Side, Side] = ("left", "right")
@@ -170,3 +180,46 @@ class Subject(ConfigModel):
         """Joint ranges of one arm, shape (7, 2), radians, in JOINTS order."""
         ranges: JointRanges = getattr(self.rom, check_side(side))
         return ranges.as_array_rad()
+
+
+def fm_ue_per_side(affected_side: str, fm_ue: float | Mapping[str, float]) -> dict[str, float]:
+    """The virtual subject's Fugl-Meyer UE score (0-66, 66 healthy) of each side.
+
+    A number is the affected side's score (the other side scores 66; no affected side: it must
+    be 66); a mapping gives each side's. The affected side is the subject's
+    (:attr:`Subject.affected_side`): scores that make another side the weaker, or impair a
+    side of a subject with none, are refused.
+
+    Examples
+    --------
+    >>> fm_ue_per_side("right", 30)
+    {'left': 66.0, 'right': 30.0}
+    """
+    if isinstance(fm_ue, Mapping):
+        missing = [s for s in SIDES if s not in fm_ue]
+        if missing:
+            raise InputError(
+                f"fm_ue {dict(fm_ue)!r}: expected a score for each side, not {missing}"
+            )
+        scores = {s: float(fm_ue[s]) for s in SIDES}
+    else:
+        scores = {s: float(fm_ue) if s == affected_side else 66.0 for s in SIDES}
+        if affected_side == "none":
+            scores = {s: float(fm_ue) for s in SIDES}
+    for side, score in scores.items():
+        if not 0.0 <= score <= 66.0:  # also refuses NaN
+            raise InputError(f"fm_ue of the {side} side = {score:g}: expected a score in [0, 66]")
+    if affected_side == "none":
+        if min(scores.values()) < 66.0:
+            raise InputError(
+                f"fm_ue {scores}: a score under 66 (impaired) needs the subject's affected side: "
+                "set affected_side to left or right"
+            )
+        return scores
+    other = "left" if check_side(affected_side) == "right" else "right"
+    if scores[other] < scores[affected_side]:
+        raise InputError(
+            f"fm_ue {scores}: the {other} side scores lower, but the subject's affected side is "
+            f"the {affected_side}: the affected side must have the lower score"
+        )
+    return scores

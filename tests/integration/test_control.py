@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from emulator import start_emulator
+from emulator import start_emulator, stop_emulator
 from rehabarm import Setup, Subject, build_workspaces
-from rehabarm.control import LIMIT_KEYS, ControlLoop, LoopReport, parse_device
+from rehabarm.control import ControlLoop, LoopReport, parse_device
 from rehabarm.errors import CommandRefusedError, InputError
 from rehabarm.plots import PAPER_TARGETS_MM
 from rehabarm.sim import simulate, task_tuple
@@ -189,11 +189,15 @@ def test_a_long_advance_releases_the_gil(spaces: dict) -> None:
 
 def test_over_udp_with_the_emulator_then_a_lost_link(spaces: dict) -> None:
     proc, port, _ = start_emulator(30)
+    # the last sample before the emulator dies can reach a loop thread without real-time
+    # priority late on a loaded machine: 50 ms of lateness allowed, so the link's watchdog
+    # (20 ms) is what trips
+    setup = Setup.from_mapping({"limits": {"max_sample_age_ms": 50.0}})
     with contextlib.ExitStack() as stack:
         stack.callback(proc.kill)
         loop = ControlLoop(
             spaces,
-            Setup(),
+            setup,
             device=f"udp://localhost:{port}",
             mode="realtime",
             realtime_priority=False,
@@ -222,7 +226,7 @@ def test_over_udp_with_the_emulator_then_a_lost_link(spaces: dict) -> None:
         np.testing.assert_allclose(x[-1], -0.4, atol=0.01)  # the emulator's handle, at rest
         proc.kill()
         proc.wait(timeout=5)
-        timeout_s = LIMIT_KEYS["device_timeout_s"]
+        timeout_s = Setup().limits.device_timeout_ms * 1e-3
         deadline = time.monotonic() + 2.0
         faults: list[dict] = []
         while not faults and time.monotonic() < deadline:
@@ -247,9 +251,82 @@ def test_parse_device() -> None:
     assert parse_device("sim") == ("sim", "")
     assert parse_device("udp://localhost:9870") == ("udp", "127.0.0.1:9870")
     assert parse_device("udp://10.0.0.2:1") == ("udp", "10.0.0.2:1")
-    for bad in ("udp://host", "tcp://127.0.0.1:1", "simulator"):
+    assert parse_device("udp://10.0.0.2:65535") == ("udp", "10.0.0.2:65535")
+    for bad in ("udp://host", "tcp://127.0.0.1:1", "simulator", "udp://127.0.0.1:1/x", ""):
         with pytest.raises(InputError, match="expected 'sim' or 'udp://HOST:PORT'"):
             parse_device(bad)
+    for bad, why in [
+        ("udp://127.0.0.1:0", "the port must be 1..65535"),
+        ("udp://127.0.0.1:99999", "the port must be 1..65535"),
+        ("udp://127.0.0.1:port", "the port must be 1..65535"),
+        ("udp://[::1]:5000", "IPv6 addresses are not supported"),
+        ("udp://robot.invalid:5000", "does not resolve to an IPv4 address"),
+    ]:
+        with pytest.raises(InputError, match=why):
+            parse_device(bad)
+
+
+#: A bench whose device watchdog suits an emulator thread without real-time priority on a
+#: machine shared with other work (the clock tests below are about the clock, not the link).
+LENIENT = Setup.from_mapping({"limits": {"device_timeout_ms": 100.0, "max_sample_age_ms": 20.0}})
+
+
+def udp_fault(spaces: dict, *clock: str, run_s: float = 2.0) -> dict | None:
+    """The first fault of a loop over UDP with the emulator's clock set by `clock` (its
+    options), armed and running for `run_s`; None if none came."""
+    proc, port, _ = start_emulator(30, *clock)
+    with contextlib.ExitStack() as stack:
+        stack.callback(stop_emulator, proc)
+        loop = ControlLoop(
+            spaces, LENIENT, device=f"udp://127.0.0.1:{port}", realtime_priority=False
+        )
+        stack.callback(loop.close)
+        deadline = time.monotonic() + 3.0
+        while True:
+            try:
+                loop.command("arm")
+                break
+            except CommandRefusedError:
+                assert time.monotonic() < deadline, "the emulator never answered"
+                time.sleep(0.02)
+        assert loop.command("start") == "running"
+        until = time.monotonic() + run_s
+        while time.monotonic() < until:
+            loop.heartbeat()
+            loop.drain()
+            faults = loop.faults()
+            if faults:
+                return faults[0]
+            time.sleep(0.01)
+    return None
+
+
+@pytest.mark.slow
+def test_the_robots_clock_is_checked_both_ways_over_udp(spaces: dict) -> None:
+    """The emulator's clock made frozen, stepped, drifting or far behind the loop's: each
+    fault comes with its own cause, and an offset alone is no fault."""
+    # far behind (or ahead) of the loop's clock: the offset is learnt, nothing faults
+    for offset in ("-1000", "1000"):
+        assert udp_fault(spaces, "--clock-offset-s", offset, run_s=1.0) is None
+    at = ("--clock-fault-at-s", "1.0")
+    frozen = udp_fault(spaces, "--clock-fault", "freeze", *at)
+    assert frozen is not None
+    assert frozen["cause"] == "ClockFrozen", frozen
+    back = udp_fault(spaces, "--clock-fault", "back", "--clock-step-s", "0.05", *at)
+    assert back is not None
+    assert back["cause"] == "ClockBackwards", back
+    assert 0.045 < back["step_s"] < 0.05, back
+    ahead = udp_fault(spaces, "--clock-fault", "ahead", "--clock-step-s", "0.05", *at)
+    assert ahead is not None
+    assert ahead["cause"] == "ClockDrift", ahead
+    assert 0.045 < ahead["lead_s"] < 0.055, ahead
+    # 2 % fast or slow: past the 5 ms tolerance within about a quarter of a second
+    fast = udp_fault(spaces, "--clock-drift-ppm", "20000")
+    assert fast is not None
+    assert fast["cause"] == "ClockDrift", fast
+    slow = udp_fault(spaces, "--clock-drift-ppm", "-20000")
+    assert slow is not None
+    assert slow["cause"] == "StaleSample", slow
 
 
 def mirror_error_m(coupled: bool, spaces: dict) -> float:

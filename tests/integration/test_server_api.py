@@ -317,30 +317,32 @@ def _command(c, name: str, url: str | None = None) -> dict:  # type: ignore[no-u
 
 @pytest.mark.slow
 def test_pause_resume_estop_reset_stop_of_a_running_session(tmp_path: Path) -> None:
+    """A reset is applied at once or refused at once (409, with the supervisor's reason); it
+    never starts motion: after it the robot holds until the operator's resume. Every operator
+    event carries the time it took effect on the loop's clock."""
     with client(tmp_path) as c:
         made = add_subject(c)
         session_id = start(c, made["id"], "long")
         wait_until(c, lambda n: n["state"] == "running")
         r = c.post("/api/sessions/current/reset", headers=CSRF)
         assert r.status_code == 409  # nothing to reset
-        assert "reset clears a fault" in r.json()["detail"]
+        assert "reset refused in state running: no fault to reset" in r.json()["detail"]
         assert _command(c, "pause") == {"ok": True, "state": "paused"}
         wait_until(c, lambda n: n["state"] == "paused")
-        until = time.monotonic() + 5.0
-        while True:  # the supervisor resumes only once the hands push little
-            r = c.post("/api/sessions/current/resume", headers=CSRF)
-            if r.status_code == 200 or time.monotonic() > until:
-                break
-            assert r.status_code == 409
-            time.sleep(0.1)
-        assert r.json() == {"ok": True, "state": "running"}
+        resume_when_released(c)
         wait_until(c, lambda n: n["state"] == "running")
         assert _command(c, "estop", "/api/estop") == {"ok": True, "state": "fault"}
         fault = wait_until(c, lambda n: n["state"] == "fault")
         assert fault["running"] is True  # waiting for the operator
-        time.sleep(2.6)  # the faulted round ends; the session waits, it does not go on
-        assert c.get("/api/sessions/current").json()["state"] == "fault"
-        assert _command(c, "reset") == {"ok": True, "state": "reset requested"}
+        r = c.post("/api/sessions/current/resume", headers=CSRF)
+        assert r.status_code == 409  # a resume before the reset
+        assert "reset it first" in r.json()["detail"]
+        time.sleep(0.5)  # the operator looks before pressing reset
+        assert _command(c, "reset") == {"ok": True, "state": "idle"}
+        wait_until(c, lambda n: n["state"] == "idle")
+        time.sleep(1.5)  # the robot holds: the session does not go on by itself
+        assert c.get("/api/sessions/current").json()["state"] == "idle"
+        resume_when_released(c)
         wait_until(c, lambda n: n["state"] == "running", timeout_s=10.0)
         assert _command(c, "stop") == {"ok": True, "state": "stopping"}
         done = wait_ended(c)
@@ -348,11 +350,29 @@ def test_pause_resume_estop_reset_stop_of_a_running_session(tmp_path: Path) -> N
         info = c.get(f"/api/sessions/{session_id}").json()
         assert info["status"] == "aborted"
         assert "stopped by the operator" in info["reason"]
-        causes = [(e["kind"], e["cause"]) for e in info["events"]]
-        operator = [cause for kind, cause in causes if kind == "operator"]
-        assert operator == ["Pause", "Resume", "EStop", "Reset", "Stop"]
-        assert ("fault", "EStop") in causes
-        assert ("session", "Aborted") in causes
+        operator = [e for e in info["events"] if e["kind"] == "operator"]
+        assert [e["cause"] for e in operator] == [
+            "Pause", "Resume", "EStop", "Reset", "Resume", "Stop"]  # fmt: skip
+        times = [e["time_s"] for e in operator[:-1]]  # the stop has no loop time of its own
+        assert times == sorted(times)
+        estop, reset = operator[2], operator[3]
+        fault_event = next(e for e in info["events"] if e["kind"] == "fault")
+        assert fault_event["cause"] == "EStop"
+        assert estop["time_s"] == fault_event["time_s"]  # the e-stop took effect at that tick
+        assert reset["time_s"] > estop["time_s"] + 0.45  # the loop's time when it took effect
         statuses = [r["status"] for r in info["rounds"]]
         assert "faulted" in statuses
         assert statuses.count("done") >= 1
+
+
+def resume_when_released(c) -> None:  # type: ignore[no-untyped-def]
+    """Resume; the supervisor refuses while a hand pushes (the small-force check)."""
+    until = time.monotonic() + 5.0
+    while True:
+        r = c.post("/api/sessions/current/resume", headers=CSRF)
+        if r.status_code == 200 or time.monotonic() > until:
+            break
+        assert r.status_code == 409, r.text
+        assert "a handle is being pushed" in r.json()["detail"], r.text
+        time.sleep(0.1)
+    assert r.json() == {"ok": True, "state": "running"}

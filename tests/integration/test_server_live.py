@@ -129,7 +129,7 @@ def test_an_estop_is_streamed_as_events_and_the_end_as_aborted(tmp_path: Path) -
                     break
             assert c.post("/api/estop", headers=CSRF).json() == {"ok": True, "state": "fault"}
             events, states = [], []
-            while len(events) < 2:
+            while len(events) < 2 or "fault" not in states:  # the frames say fault too
                 msg = ws.receive_json()
                 if msg["type"] == "event":
                     events.append(msg)

@@ -12,8 +12,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import threading
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -25,7 +23,7 @@ from emulator import start_emulator
 from rehabarm import Setup, Subject, build_workspaces
 from rehabarm.constraint import RepulsiveField
 from rehabarm.errors import InputError, SessionError
-from rehabarm.protocol import Protocol, ProtocolSource, read_protocol
+from rehabarm.protocol import ProtocolSource, read_protocol
 from rehabarm.session import SessionRunner
 from rehabarm.store import open_store
 
@@ -250,7 +248,9 @@ def test_the_impaired_side_gets_more_assistance_and_stays_in_its_workspace(
     the stiffness reading (``LevelMapping::Stiffness``, c = k), under which it would be the
     other way round.
     """
-    subject = Subject.from_mapping({"height_mm": 1750.0, "rom": {"right": RIGHT_ROM}})
+    subject = Subject.from_mapping(
+        {"height_mm": 1750.0, "affected_side": "right", "rom": {"right": RIGHT_ROM}}
+    )
     spaces = build_workspaces(subject, Setup(), samples=200_000, seed=0)
     healthy = build_workspaces(Subject(height_mm=1750.0), Setup(), samples=200_000, seed=0)
     assert spaces["right"].area_mm2 < 0.85 * healthy["right"].area_mm2  # smaller, as meant
@@ -308,10 +308,11 @@ def test_mirror_coupling_pulls_only_the_follower(
     names the right. The follower's coupling force is the spring-damper towards the leader's
     mirror image, F = K (M p_l - p_f) + B (M v_l - v_f), M = diag(-1, 1), once ramped in."""
     source = write_protocol(tmp_path, mirror_protocol(leader))
+    impaired = subject.model_copy(update={"affected_side": "right"})
     url = f"sqlite:///{tmp_path / 'mirror.db'}"
     with open_store(url) as store:
         result = SessionRunner(
-            source.protocol, subject, store=store, protocol_text=source.text, workspaces=spaces,
+            source.protocol, impaired, store=store, protocol_text=source.text, workspaces=spaces,
             seed=0, fm_ue={"left": 66.0, "right": 40.0},
         ).run()  # fmt: skip
         samples = store.samples(result.session_id)
@@ -343,11 +344,6 @@ UDP = """\
 name = "udp"
 [field]
 d0_mm = 50.0    # the emulator's handles rest 90 mm inside the boundary: out of the field's range
-[limits]
-# the emulator is a process without real-time priority on a shared test machine: it can be
-# descheduled for longer than a robot's 20 ms (measured: DeviceLinkLost after 20 ms here)
-device_timeout_ms = 250.0
-max_sample_age_ms = 100.0
 [[phases]]
 name = "reach"
 rounds = 2
@@ -358,6 +354,15 @@ rest_s = 0.2
 time_allowed = 1.0
 """
 NO_PRIORITY = "ignore:the loop ran without real-time priority:RuntimeWarning"
+#: The emulator's bench. The emulator is a process without real-time priority on a shared test
+#: machine: it can be descheduled for longer than a robot's 20 ms (measured: DeviceLinkLost
+#: after 20 ms here), so its robot's limits are those of a slower link.
+EMULATED = """\
+[limits]
+device_timeout_ms = 250.0
+max_sample_age_ms = 100.0
+"""
+LENIENT = Setup.from_toml_text(EMULATED, "emulated bench")
 
 
 @pytest.fixture(scope="module")
@@ -396,8 +401,8 @@ def test_session_over_udp(tmp_path: Path, subject: Subject, spaces, emulator: in
     url = f"sqlite:///{tmp_path / 'udp.db'}"
     with open_store(url) as store:
         result = SessionRunner(
-            source.protocol, subject, store=store, protocol_text=source.text, workspaces=spaces,
-            seed=0, device=f"udp://127.0.0.1:{emulator}",
+            source.protocol, subject, LENIENT, store=store, protocol_text=source.text,
+            workspaces=spaces, seed=0, device=f"udp://127.0.0.1:{emulator}",
         ).run()  # fmt: skip
         assert result.status == "finished"
         assert result.simulated_s == pytest.approx(1.4)
@@ -430,9 +435,11 @@ def test_simulated_session_in_real_time(tmp_path: Path, subject: Subject, spaces
 @pytest.mark.slow
 def test_cli_session_over_udp(tmp_path: Path, emulator: int) -> None:
     (tmp_path / "udp.toml").write_text(UDP, encoding="utf-8")
+    (tmp_path / "bench.toml").write_text(EMULATED, encoding="utf-8")
     url = f"sqlite:///{tmp_path / 'udp.db'}"
     done = subprocess.run(
         [EXE, "session", "run", "--protocol", str(tmp_path / "udp.toml"), "--height-mm", "1750",
+         "--setup", str(tmp_path / "bench.toml"),
          "--device", f"udp://127.0.0.1:{emulator}", "--db", url, "--json"],
         capture_output=True, text=True, timeout=120, check=False, cwd=tmp_path,
     )  # fmt: skip
@@ -444,88 +451,6 @@ def test_cli_session_over_udp(tmp_path: Path, emulator: int) -> None:
         session = doc["session"]
         assert store.session(session).config["device"] == f"udp://127.0.0.1:{emulator}"
         check_udp_rounds(store, session, store.rounds(session), store.events(session))
-
-
-@pytest.mark.slow
-def test_operator_estop_waits_for_reset_then_the_round_runs_again(tmp_path: Path) -> None:
-    """An e-stop is never reset by the runner: the session waits for the operator's reset,
-    then the round runs again; stop() ends the session as aborted."""
-    protocol = Protocol.from_mapping(
-        {
-            "name": "tiny",
-            "phases": [
-                {
-                    "name": "reach",
-                    "rounds": 2,
-                    "task": "reach",
-                    "learner": "none",
-                    "k": 0.08,
-                    "duration_s": 1.0,
-                    "rest_s": 0.2,
-                }
-            ],
-        }
-    )
-    subject = Subject(height_mm=1750)
-    spaces = build_workspaces(subject, Setup(), samples=200_000, seed=0)
-    states: list[int] = []
-    runner = SessionRunner(
-        protocol,
-        subject,
-        workspaces=spaces,
-        realtime=True,
-        operator=True,
-        live=lambda kind, data: states.extend(data["state"]) if kind == "samples" else None,
-    )
-    out: dict = {}
-    thread = threading.Thread(target=lambda: out.setdefault("result", runner.run()))
-    thread.start()
-    try:
-        deadline = time.monotonic() + 10.0
-        while runner.loop is None and time.monotonic() < deadline:
-            time.sleep(0.01)
-        time.sleep(0.5)
-        assert runner.command("estop") == "fault"
-        time.sleep(1.5)  # the round's time runs out: the runner must wait, not reset
-        assert thread.is_alive()
-        assert states[-1] == 4  # still fault
-        assert runner.command("reset") == "reset requested"
-    finally:
-        thread.join(20.0)
-    result = out["result"]
-    assert result.status == "finished"
-    assert [r.status for r in result.rounds] == ["faulted", "done", "done"]
-    assert [(e.kind, e.cause) for e in result.events] == [("fault", "EStop")]
-
-    # a reset pressed at once, while the faulted round still runs out, is not lost
-    early = SessionRunner(protocol, subject, workspaces=spaces, realtime=True, operator=True)
-    thread = threading.Thread(target=lambda: out.setdefault("early", early.run()))
-    thread.start()
-    deadline = time.monotonic() + 10.0
-    while early.loop is None and time.monotonic() < deadline:
-        time.sleep(0.01)
-    time.sleep(0.3)
-    assert early.command("estop") == "fault"
-    early.command("reset")
-    thread.join(20.0)
-    assert [r.status for r in out["early"].rounds] == ["faulted", "done", "done"]
-
-    stopping = SessionRunner(protocol, subject, workspaces=spaces, realtime=True, operator=True)
-    thread = threading.Thread(
-        target=lambda: out.setdefault("stopped", _run_expecting_abort(stopping))
-    )
-    thread.start()
-    time.sleep(0.3)
-    stopping.stop()
-    thread.join(20.0)
-    assert out["stopped"].status == "aborted"
-    assert "stopped by the operator" in out["stopped"].reason
-
-
-def _run_expecting_abort(runner: SessionRunner):
-    with pytest.raises(SessionError) as info:
-        runner.run()
-    return info.value.result
 
 
 LEVELS = """\

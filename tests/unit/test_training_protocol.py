@@ -23,6 +23,7 @@ from rehabarm.protocol import (
     load_protocol,
     read_protocol,
 )
+from rehabarm.setup import Setup
 
 # the paper's targets, left handle [mm], and the reach between them: hypot(170, 150) mm
 FROM_MM, TO_MM = (-400.0, 200.0), (-230.0, 50.0)
@@ -217,8 +218,10 @@ REACH = ["[[phases]]", 'name = "a"', "rounds = 5", 'task = "reach"', "k = 0.05",
           *REACH], "coupling.max_force_n", 3, "at most limits.max_force_n (85 N)"),
         (['name = "x"', "[coupling]", 'leader = "both"', *REACH], "coupling.leader", 3,
          "'unaffected', 'left' or 'right'"),
-        (['name = "x"', "[limits]", "max_force_n = 250", *REACH], "limits.max_force_n", 3,
-         "below sensor_range_n (200 N)"),
+        (['name = "x"', "[limits]", "max_force_n = 600", *REACH], "limits.max_force_n", 3,
+         "1 <= value <= 500 (N)"),
+        (['name = "x"', "[recovery]", 'auto_retry = ["EStop"]', *REACH], "recovery.auto_retry",
+         3, "never retried by itself"),
         (['name = "x"', "[indicators]", "cutoff_hz = 0.1", *REACH], "indicators.cutoff_hz", 3,
          "0.5 <= value <= 100 (Hz)"),
         (['name = "x"', "[difficulty]", "pretrain_rounds = 1.5", *REACH],
@@ -287,8 +290,14 @@ def test_targets_are_metres_and_mirrored_for_the_right() -> None:
 
 def test_settings_in_si_for_the_core() -> None:
     p = load_protocol("experiment1")
-    assert p.limits.core_limits() == pytest.approx((80.0, 1.0, 200.0, 0.005, 0.02, 1.0, 3.0))
-    assert p.limits.wall_margin_m == pytest.approx(0.03)
+    limits = p.limits_on(Setup().limits)  # the builtin protocols keep the bench's limits
+    assert limits == Setup().limits
+    assert limits.core() == pytest.approx(
+        {"max_force_n": 80.0, "max_speed_m_s": 1.0, "sensor_range_n": 200.0,
+         "max_sample_age_s": 0.005, "clock_tolerance_s": 0.005, "max_clock_drift": 2e-4,
+         "device_timeout_s": 0.02, "session_timeout_s": 1.0, "small_force_n": 3.0}
+    )  # fmt: skip
+    assert limits.wall_margin_m == pytest.approx(0.03)
     assert p.field.d0_m == pytest.approx(0.1)
     assert [p.coupling.leader_side(a) for a in ("left", "right", "none")] == [
         "right",
@@ -344,7 +353,8 @@ def test_resolved_round_trips_and_is_json(tmp_path: Path) -> None:
     assert isinstance(custom.difficulty.controller.candidates, int)
     assert data["phases"][1]["direction"] == "anticlockwise"
     assert data["phases"][1]["targets_mm"] is None
-    assert data["limits"]["max_force_n"] == 80.0  # a default, filled in
+    assert data["limits"]["max_force_n"] is None  # not given: the bench's
+    assert data["recovery"] == {"auto_retry": None, "attempts": 2}
 
 
 # --- hypothesis -----------------------------------------------------------------------------

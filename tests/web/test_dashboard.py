@@ -284,7 +284,9 @@ def test_live_session_updates_then_results(page: Page, server: Server, artifacts
         assert answer.body()[:2] == b"PK"  # a zip archive
 
 
-def test_estop_latches_a_fault_and_reset_goes_on(page: Page, server: Server, artifacts: Path):
+def test_estop_latches_a_fault_reset_holds_and_resume_goes_on(
+    page: Page, server: Server, artifacts: Path
+):
     server.wait_idle()
     subject = _subject(server, "S03", 1700)
     _start_in_page(page, subject["id"])
@@ -296,13 +298,22 @@ def test_estop_latches_a_fault_and_reset_goes_on(page: Page, server: Server, art
     assert server.get("/api/sessions/current")["state"] == "fault"
     page.wait_for_timeout(300)
     expect(badge).to_have_text("fault")  # the fault holds: frames keep saying so
+    expect(page.locator("#cmd-resume")).to_be_disabled()  # reset first
     stalled = page.locator("#left-pos").inner_text()
     round_at_fault = _round_shown(page)
     page.screenshot(path=artifacts / "dashboard_estop.png", full_page=True)
-    page.click("#cmd-reset")  # while the faulted round runs out: the server keeps the reset
+    page.click("#cmd-reset")  # applied at once: the robot holds, it does not start
+    expect(badge).to_have_text("idle", timeout=5_000)
     expect(page.locator("#events")).to_contain_text("faulted", timeout=10_000)
-    expect(badge).to_have_text("running", timeout=15_000)
     expect(page.locator("#banners")).not_to_contain_text("Fault latched")
+    expect(page.locator("#banners")).to_contain_text("Press Resume")
+    page.wait_for_timeout(1_000)
+    expect(badge).to_have_text("idle")  # nothing moves until the resume
+    assert page.locator("#left-pos").inner_text() == stalled
+    page.screenshot(path=artifacts / "dashboard_after_reset.png", full_page=True)
+    page.click("#cmd-resume")
+    expect(badge).to_have_text("running", timeout=10_000)
+    expect(page.locator("#banners")).not_to_contain_text("Press Resume")
     page.wait_for_function(
         f"document.getElementById('left-pos').textContent !== {json.dumps(stalled)}"
     )
@@ -313,7 +324,7 @@ def test_estop_latches_a_fault_and_reset_goes_on(page: Page, server: Server, art
         timeout=20_000,
     )
     expect(page.locator("#events")).to_contain_text("EStop")
-    page.screenshot(path=artifacts / "dashboard_after_reset.png", full_page=True)
+    page.screenshot(path=artifacts / "dashboard_after_resume.png", full_page=True)
     server.wait_idle()
 
 

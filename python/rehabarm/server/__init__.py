@@ -61,11 +61,12 @@ def run(
     device: str = "sim",
     protocols: str | os.PathLike[str] | None = None,
     token: str | None = None,
+    setup: Setup | None = None,
 ) -> None:
     """Serve the dashboard until interrupted; InputError (before anything starts) for a
-    non-local `host` without a `token`."""
+    non-local `host` without a `token`. `setup` is the bench (its limits cap every protocol)."""
     import uvicorn
 
     check_bind(host, token)
-    app = create_app(db, device=device, protocols=protocols, token=token)
+    app = create_app(db, device=device, protocols=protocols, token=token, setup=setup)
     uvicorn.run(app, host=host, port=port, log_level="info", ws="websockets")

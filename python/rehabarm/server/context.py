@@ -152,13 +152,15 @@ class Context:
             workspaces=self.workspaces(stored),
         )
 
-    def operator_event(self, command: str) -> None:
-        """Stream an operator's command as an event, and have the session thread store it."""
+    def operator_event(self, command: str, time_s: float | None) -> None:
+        """Stream an operator's command as an event at the time it took effect (`time_s`, the
+        loop's clock; None: the latest sample's), and have the session thread store it."""
         now = self.hub.state()
         session_id = now["session_id"]
         if session_id is None:
             return
-        t = now["t_s"] if now["t_s"] is not None else 0.0
+        latest = now["t_s"] if now["t_s"] is not None else 0.0
+        t = latest if time_s is None else time_s
         cause = {"estop": "EStop"}.get(command, command.capitalize())
         event = EventRecord(t, now["stored_round"], "operator", cause, {"source": "dashboard"})
         self.hub.publish_soon(event_message(event).model_dump_json())

@@ -343,13 +343,15 @@ class LiveHub:
         if len(t) == 0:
             return
         last = {k: float(v[-1]) for k, v in part.items() if k != "round"}
-        index = int(part["round"])
         with self._lock:
             now = self._now
             now.row = last
             now.offsets.append((arrived, arrived - last["t_s"]))
             while now.offsets and now.offsets[0][0] < arrived - OFFSET_WINDOW_S:
                 now.offsets.popleft()
+            if part["round"] is None:  # between rounds (the robot holds): no round's profile
+                return
+            index = int(part["round"])
             if now.samples_round != index:
                 now.samples_round, now.t0 = index, float(t[0])
                 now.times, now.speed = [], {s: [] for s in SIDES}

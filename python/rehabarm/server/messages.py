@@ -165,7 +165,7 @@ class CurrentSession(_Out):
 
 class CommandResult(_Out):
     ok: bool
-    state: str  #: the supervisor's state after the command (or "reset requested", "stopping")
+    state: str  #: the supervisor's state after the command (or "stopping")
 
 
 class Indicators(_Out):

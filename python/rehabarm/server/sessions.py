@@ -1,8 +1,9 @@
 """The dashboard's one running session: a SessionRunner in a thread, and the operator's
-commands to it (issue 8).
+commands to it.
 
-One robot, so one session at a time. The runner runs in real time with an operator (after an
-e-stop it waits for the operator's reset or stop), tells the :class:`~rehabarm.server.live.
+One robot, so one session at a time. The runner runs in real time with an operator (after a
+fault that needs one it waits for the operator's reset and resume, or stop: see
+:mod:`rehabarm.recovery`), tells the :class:`~rehabarm.server.live.
 LiveHub` as it goes, and writes through its own :class:`~rehabarm.store.Store` on the server's
 database (SQLAlchemy's engine is shared by no thread but the session's; SQLite in WAL mode lets
 the server read meanwhile).
@@ -18,30 +19,23 @@ from __future__ import annotations
 import logging
 import queue
 import threading
-import time
 from collections.abc import Mapping
 from typing import Any
 
-from rehabarm.errors import CommandRefusedError, InputError, RehabarmError, SessionError
+from rehabarm.errors import RehabarmError, SessionError
 from rehabarm.protocol import ProtocolSource
 from rehabarm.records import EventRecord
 from rehabarm.server.live import LiveHub
 from rehabarm.session import SessionRunner
 from rehabarm.setup import Setup
 from rehabarm.store import open_store
-from rehabarm.subject import SIDES, Subject
+from rehabarm.subject import Subject, fm_ue_per_side
 from rehabarm.workspace import Workspace
 
 __all__ = ["SessionManager", "fm_ue_per_side"]
 
 log = logging.getLogger("rehabarm.server")
 START_TIMEOUT_S = 60.0
-
-
-def fm_ue_per_side(affected_side: str, fm_ue: float) -> dict[str, float]:
-    """The virtual subject's Fugl-Meyer UE score per side: `fm_ue` on the affected side, 66
-    (healthy) on the other; 66 on both for ``"none"``."""
-    return {s: (float(fm_ue) if s == affected_side else 66.0) for s in SIDES}
 
 
 class _SessionStore:
@@ -199,51 +193,23 @@ class SessionManager:
             if store is not None:
                 store.close()
 
-    def command(self, name: str) -> str:
-        """pause, resume, reset, estop or stop to the running session; the state after it.
+    def command(self, name: str) -> tuple[str, float | None]:
+        """pause, resume, reset, estop or stop to the running session: the state after it, and
+        when it took effect on the loop's clock (None: no loop yet, or a stop).
 
-        SessionError when none runs; CommandRefusedError when the supervisor refuses.
+        SessionError when none runs; CommandRefusedError when the supervisor refuses (a reset
+        while its cause is there names the cause).
         """
         runner = self.runner
         if runner is None or not self.running:
             raise SessionError("no session is running")
         if name == "stop":
             runner.stop()
-            return "stopping"
-        if name == "estop" and runner.loop is None:
-            # pre-training in silico: no robot output yet; the session must never start it
-            runner.stop()
-            return "stopping"
-        if name == "reset":
-            state = self.hub.state()["state"]
-            if state != "fault":
-                raise CommandRefusedError(
-                    f"reset clears a fault, and the supervisor is {state or 'not started'}"
-                )
-            answer = runner.command("reset")
-            threading.Thread(
-                target=self._repeat_reset, args=(runner,), name="rehabarm-reset", daemon=True
-            ).start()
-            return answer
+            return "stopping", None
         try:
-            return runner.command(name)
-        except InputError:
-            raise
-        except SessionError as exc:  # the loop ended between the check and the command
+            return runner.operator.command(name)
+        except SessionError as exc:  # no loop yet, or it ended between the check and now
             raise SessionError(f"{name}: {exc}") from None
-
-    def _repeat_reset(self, runner: SessionRunner, within_s: float = 30.0) -> None:
-        """Repeat a reset until the fault has cleared: the runner starts waiting for one only
-        once the faulted round has run out, and a reset before that would be lost."""
-        until = time.monotonic() + within_s
-        while time.monotonic() < until and self.runner is runner and self.running:
-            time.sleep(0.2)
-            if self.hub.state()["state"] != "fault":
-                return
-            try:
-                runner.command("reset")
-            except SessionError:  # the loop has ended
-                return
 
     def join(self, timeout_s: float | None = None) -> None:
         """Wait for the session thread (tests, shutdown)."""

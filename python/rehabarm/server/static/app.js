@@ -22,6 +22,7 @@ const model = {
   protocols: [],
   selectedSubject: null,
   faultCause: null, // the cause of the latest fault event, for the banner
+  afterFault: false, // a fault was latched in this session: idle then means "held after a reset"
   current: null, // GET /api/sessions/current
   live: { frame: null, frames: 0, trails: { left: [], right: [] }, profile: {}, workspace: null,
     base: null, tf: null, lastFrameMs: 0 },
@@ -124,18 +125,27 @@ function renderHeader() {
     if (c.running && c.round !== null && c.of) text += ` · round ${c.round + 1} of ${c.of}`;
   }
   $("session-status").textContent = text;
+  const running = Boolean(c && c.running);
   if (state === "fault") {
     const cause = model.faultCause ? ` (${model.faultCause})` : "";
-    banner("fault", "error", `Fault latched${cause}: the robot holds the handles. Remove the cause, then press Reset.`,
+    model.afterFault = true;
+    unbanner("reset");
+    banner("fault", "error", `Fault latched${cause}: the robot holds the handles. Remove the cause, then press Reset; then Resume.`,
       { label: "Reset", run: () => command("reset") });
   } else {
     unbanner("fault");
     model.faultCause = null;
-    unbanner("reset");
+    if (running && model.afterFault && (state === "idle" || state === "ready")) {
+      banner("reset", "info", "Reset: the robot holds the handles. Press Resume when the subject is ready: the hands must be off the handles or nearly so.",
+        { label: "Resume", run: () => command("resume") });
+    } else {
+      unbanner("reset");
+      if (state === "running" || !running) model.afterFault = false;
+    }
   }
-  const running = Boolean(c && c.running);
+  const held = running && (state === "paused" || (model.afterFault && (state === "idle" || state === "ready")));
   $("cmd-pause").disabled = !(running && state === "running");
-  $("cmd-resume").disabled = !(running && state === "paused");
+  $("cmd-resume").disabled = !held;
   $("cmd-reset").disabled = !(running && state === "fault");
   $("cmd-stop").disabled = !running;
   $("session-start").disabled = running;
@@ -352,6 +362,7 @@ async function startSession(event) {
     model.live.profile = {};
     model.live.trails = { left: [], right: [] };
     model.current = { running: true, session_id: r.session_id, round: null, of: null, state: "idle" };
+    model.afterFault = false;
     model.dirty.header = model.dirty.profile = true;
   } catch (err) {
     showError("session-error", err);
@@ -362,8 +373,10 @@ async function command(name) {
   try {
     const r = await api("POST", `/api/sessions/current/${name}`);
     showError("cmd-error", null);
-    if (name === "reset" && safetyState() === "fault") {
-      banner("reset", "info", "Reset requested: the session goes on once the faulted round has run out and the cause is gone.");
+    if (name === "reset" || name === "resume") {
+      model.current = { ...(model.current || {}), state: r.state };
+      if (model.live.frame) model.live.frame = { ...model.live.frame, state: r.state };
+      model.dirty.header = true;
     }
     addEvent({ kind: "operator", cause: name, time_s: null, round: null, values: { answer: r.state } });
   } catch (err) {
