@@ -250,6 +250,8 @@ def indicators(
         if start_mm is None or end_mm is None:
             raise InputError("--segmentation targets needs --start-mm X,Y and --end-mm X,Y")
         start, end = _point_mm(start_mm, "--start-mm"), _point_mm(end_mm, "--end-mm")
+        if not 0.0 < radius_mm <= 1000.0:
+            raise InputError(f"--radius-mm {radius_mm:g}: expected a target radius in (0, 1000] mm")
         mirror = np.array([-1.0, 1.0])
         targets = {
             "left": Targets(tuple(start), tuple(end), radius_mm * 1e-3),
@@ -272,12 +274,17 @@ def indicators(
 
 def _point_mm(text: str, option: str) -> np.ndarray:
     """'x,y' in millimetres -> metres."""
+    from rehabarm.recording import MAX_POSITION_MM
+
     try:
         values = [float(v) for v in text.split(",")]
     except ValueError:
         values = []
-    if len(values) != 2 or not np.isfinite(values).all():
-        raise InputError(f"{option}: {text!r}: expected two numbers 'x,y' in mm")
+    if len(values) != 2 or not (np.abs(values) <= MAX_POSITION_MM).all():
+        raise InputError(
+            f"{option}: {text!r}: expected two numbers 'x,y' in mm, each within "
+            f"{MAX_POSITION_MM:g} mm of the device-frame origin"
+        )
     return np.asarray(values) * 1e-3
 
 

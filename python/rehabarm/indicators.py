@@ -50,7 +50,7 @@ from scipy import interpolate, signal
 
 from rehabarm.config import ConfigModel, within
 from rehabarm.errors import InputError
-from rehabarm.recording import Recording
+from rehabarm.recording import MAX_POSITION_MM, Recording, check_round
 
 __all__ = [
     "IndicatorSettings",
@@ -101,6 +101,20 @@ class Targets:
     start_m: tuple[float, ...]
     end_m: tuple[float, ...]
     radius_m: float
+
+    def __post_init__(self) -> None:
+        for name in ("start_m", "end_m"):
+            point = np.asarray(getattr(self, name), dtype=float)
+            if (
+                point.shape not in ((2,), (3,))
+                or not (np.abs(point) <= MAX_POSITION_MM * 1e-3).all()
+            ):
+                raise InputError(
+                    f"target {name} = {getattr(self, name)!r}: expected 2 or 3 coordinates "
+                    f"within {MAX_POSITION_MM * 1e-3:g} m of the device-frame origin"
+                )
+        if not 0.0 < self.radius_m <= 1.0:
+            raise InputError(f"target radius_m = {self.radius_m!r}: expected 0 < radius_m <= 1 m")
 
 
 @dataclass(frozen=True)
@@ -187,17 +201,7 @@ def _check(t: FloatArray, p: FloatArray, where: Any) -> None:
         )
     if len(t) < 3:
         raise InputError(f"{where(0)}: {len(t)} samples: expected at least 3 in a round")
-    bad = np.flatnonzero(~(np.isfinite(t) & np.isfinite(p).all(axis=1)))
-    if bad.size:
-        raise InputError(f"{where(int(bad[0]))}: time or position is not finite")
-    dt = np.diff(t)
-    if (dt <= 0).any():
-        i = int(np.flatnonzero(dt <= 0)[0]) + 1
-        what = "repeats" if dt[i - 1] == 0 else "comes before"
-        raise InputError(
-            f"{where(i)}: t_s = {t[i]:g} {what} the previous sample's "
-            f"({t[i - 1]:g}): expected increasing timestamps within a round"
-        )
+    check_round(t, p, where)
 
 
 def _uniform(t: FloatArray, p: FloatArray) -> tuple[FloatArray, FloatArray, float]:
@@ -306,9 +310,10 @@ def measure(
     Parameters
     ----------
     t_s : array_like, shape (N,)
-        Sample times [s], strictly increasing (irregular steps allowed).
+        Sample times [s], increasing by irregular steps within the limits of
+        :func:`rehabarm.recording.check_round` (1 us to 50 ms, or to ten median steps).
     p_m : array_like, shape (N, 2) or (N, 3)
-        Handle positions [m].
+        Handle positions [m], device frame, each coordinate within 2 m of the origin.
     settings : IndicatorSettings, optional
     targets : Targets, optional
         For ``segmentation="targets"``.

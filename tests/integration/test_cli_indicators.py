@@ -131,6 +131,89 @@ def test_indicator_errors_name_the_row_or_column(
     assert fragment in result.stderr
 
 
+def one_error_line(result: subprocess.CompletedProcess[str]) -> str:
+    """Exit status 2 and one line: no traceback, and no RuntimeWarning either."""
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith("rehabarm: error: ")
+    return lines[0]
+
+
+def reach_rows(change: str = "") -> list[str]:
+    """A 1 kHz reach of 1.5 s as 'round,side,t_s,x_mm,y_mm' rows; `change` replaces row 700."""
+    t = np.arange(0.0, 1.5 + 5e-4, 1e-3)
+    s, _ = minimum_jerk(t, L_MM, 1.5)
+    p = START + np.outer(s / L_MM, END - START)
+    rows = [f"1,left,{a:.4f},{x:.5f},{y:.5f}" for a, (x, y) in zip(t, p, strict=True)]
+    if change:
+        rows[700] = change
+    return rows
+
+
+@pytest.mark.parametrize(
+    ("change", "fragment"),
+    [
+        ("1,left,0.7,1e300,1e300", "rec.csv:702: column 'x_mm' = 1e+300: expected |x_mm| <= 2000"),
+        ("1,left,1e300,-300,100", "rec.csv:702: column 't_s' = 1e+300: expected |t_s| <= 1e+10 s"),
+        ("1,left,0.7000,-300,1e9", "rec.csv:702: column 'y_mm' = 1e+09: expected |y_mm| <= 2000"),
+        ("1,left,3600.7,-300,100", "rec.csv:702: t_s = 3600.7 is 3600 s after the previous"),
+        ("1,left,0.7,-300,100,0", "rec.csv:702: 6 fields: expected 5 as in the header"),
+        ("-1,left,0.7,-300,100", "rec.csv:702: column 'round': '-1' is out of range"),
+    ],
+)
+def test_values_no_recording_holds_are_one_line_errors(
+    tmp_path: Path, change: str, fragment: str
+) -> None:
+    path = tmp_path / "rec.csv"
+    path.write_text("round,side,t_s,x_mm,y_mm\n" + "\n".join(reach_rows(change)) + "\n")
+    for extra in ([], ["--filter", "none"]):
+        assert fragment in one_error_line(run("indicators", str(path), *extra))
+
+
+def test_an_excel_byte_order_mark_reads_like_plain_utf8(tmp_path: Path) -> None:
+    text = "round,side,t_s,x_mm,y_mm\n" + "\n".join(reach_rows()) + "\n"
+    plain, excel = tmp_path / "plain.csv", tmp_path / "excel.csv"
+    plain.write_text(text)
+    excel.write_bytes(b"\xef\xbb\xbf" + text.encode())
+    a, b = run("indicators", str(plain), "--json"), run("indicators", str(excel), "--json")
+    assert b.returncode == 0, b.stderr
+    assert json.loads(a.stdout) == json.loads(b.stdout)
+
+
+@pytest.mark.parametrize(
+    ("data", "fragment"),
+    [
+        (b"round,side,t_s,x_mm,y_mm\n1,gauche \xe9,0,1,2\n", "rec.csv:2: byte 10 of the line"),
+        (bytes(range(256)), "rec.csv:1: a NUL byte (byte 1 of the line): expected a UTF-8 CSV"),
+    ],
+)
+def test_a_file_that_is_not_utf8_text(tmp_path: Path, data: bytes, fragment: str) -> None:
+    path = tmp_path / "rec.csv"
+    path.write_bytes(data)
+    assert fragment in one_error_line(run("indicators", str(path)))
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "fragment"),
+    [
+        ("--start-mm", "1e300,0", "--start-mm: '1e300,0': expected two numbers 'x,y' in mm, each"),
+        ("--end-mm", "0,-2001", "--end-mm: '0,-2001': expected two numbers"),
+        ("--radius-mm", "-1", "--radius-mm -1: expected a target radius in (0, 1000] mm"),
+        ("--radius-mm", "1e300", "--radius-mm 1e+300: expected a target radius"),
+    ],
+)
+def test_target_options_out_of_range(
+    tmp_path: Path, option: str, value: str, fragment: str
+) -> None:
+    path = tmp_path / "rec.csv"
+    path.write_text("round,side,t_s,x_mm,y_mm\n" + "\n".join(reach_rows()) + "\n")
+    given = {"--start-mm": "-400,200", "--end-mm": "-230,50", "--radius-mm": "5"} | {option: value}
+    args = [x for pair in given.items() for x in pair]
+    result = run("indicators", str(path), "--segmentation", "targets", *args)
+    assert fragment in one_error_line(result)
+
+
 def test_desired_by_duration_and_by_fitts() -> None:
     result = run("desired", "--distance-mm", f"{L_MM}", "--duration-s", "1.5", "--json")
     assert result.returncode == 0, result.stderr

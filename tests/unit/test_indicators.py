@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import re
+from typing import Any
+
 import numpy as np
 import pytest
 from scipy import integrate
@@ -216,6 +219,53 @@ def test_two_submovements_have_two_speed_peaks() -> None:
 def test_bad_rounds_name_the_sample(t: list, p: list, message: str) -> None:
     with pytest.raises(InputError, match=message):
         measure(np.array(t), np.array(p, dtype=float), NONE)
+
+
+@pytest.mark.parametrize("settings", [NONE, IndicatorSettings()])
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda t, p: (t, p * 1e300), "sample 0: column 'x_mm' = -4e+302: expected |x_mm| <= 2000"),
+        (lambda t, p: (t * 1e300, p), "sample 1: column 't_s' = 1e+297: expected |t_s| <= 1e+10"),
+        (lambda t, p: (t * 1e-300, p), r"sample 1: t_s = 1e-303 is 1e-303 s after"),
+        (lambda t, p: (t + (t > 0.7) * 3600.0, p), r"sample 700: t_s = 3600.7 is 3600 s after"),
+    ],
+)
+def test_values_no_recording_holds_are_refused_before_any_arithmetic(
+    change: Any, message: str, settings: IndicatorSettings
+) -> None:
+    """Near 1e300 the arithmetic of Eq 12-14 overflows (a RuntimeWarning, an error here)."""
+    t, p = change(*reach(1.5))
+    with pytest.raises(InputError, match=re.escape(message) if "|" in message else message):
+        measure(t, p, settings)
+
+
+@pytest.mark.parametrize(("step_s", "t0_s"), [(1e-6, 0.0), (1e-3, 1e10 - 10.0)])
+def test_the_extremes_allowed_give_finite_indicators(step_s: float, t0_s: float) -> None:
+    """A reach across the whole allowed range, at the shortest step or at the latest time:
+    finite indicators, no warning."""
+    t = np.arange(3001) * step_s
+    s, _ = minimum_jerk(t, 4.0, float(t[-1]))
+    p = np.column_stack([s - 2.0, s - 2.0])
+    for settings in (NONE, IndicatorSettings(cutoff_hz=100.0)):
+        m = measure(t + t0_s, p, settings)
+        values = [v for v in m.to_dict().values() if v is not None]
+        assert np.isfinite(values).all()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"start_m": (1e300, 0.0)}, "target start_m = (1e+300, 0.0): expected 2 or 3 coordinates"),
+        ({"end_m": (0.0,)}, "target end_m = (0.0,): expected 2 or 3"),
+        ({"radius_m": 0.0}, "target radius_m = 0.0: expected 0 < radius_m <= 1 m"),
+        ({"radius_m": float("nan")}, "target radius_m = nan"),
+    ],
+)
+def test_bad_targets(kwargs: dict, message: str) -> None:
+    given = {"start_m": (-0.4, 0.2), "end_m": (-0.23, 0.05), "radius_m": 0.01} | kwargs
+    with pytest.raises(InputError, match=re.escape(message)):
+        Targets(**given)
 
 
 def test_a_movement_that_never_starts() -> None:
