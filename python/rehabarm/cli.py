@@ -40,7 +40,13 @@ SetupOpt = Annotated[
     Path | None, typer.Option("--setup", help="Setup TOML file (examples/setup.toml).")
 ]
 SamplesOpt = Annotated[int, typer.Option("--samples", help="Joint configurations per side.")]
-SeedOpt = Annotated[int, typer.Option("--seed", help="Seed of the workspace sampler.")]
+#: Largest seed: the store keeps a seed in a signed 64-bit column (and the seeds a session
+#: derives from it, such as seed + 1 for its in-silico loop, still fit the core's u64).
+MAX_SEED = 2**63 - 1
+SeedOpt = Annotated[
+    int,
+    typer.Option("--seed", min=0, max=MAX_SEED, help="Seed of the random generators, >= 0."),
+]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print the result as JSON.")]
 D0Opt = Annotated[float, typer.Option("--d0-mm", help="Range of the field d0 [mm].")]
 ResolutionOpt = Annotated[float, typer.Option("--resolution-mm", help="Boundary grid cell [mm].")]
