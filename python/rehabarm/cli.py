@@ -105,6 +105,7 @@ def workspace(
     """Compute the subject-specific workspace of each handle (Eq 1-4)."""
     from rehabarm.workspace import build_workspaces, workspaces_document
 
+    _plot_path(plot)
     subj = load_subject(subject, height_mm)
     stp = load_setup(setup)
     spaces = build_workspaces(subj, stp, samples=samples, seed=seed, resolution_mm=resolution_mm)
@@ -149,6 +150,7 @@ def field(
     from rehabarm.subject import check_side
     from rehabarm.workspace import build_workspace
 
+    _plot_path(plot)
     subj = load_subject(subject, height_mm)
     space = build_workspace(subj, load_setup(setup), check_side(side), samples=samples, seed=seed)
     repulsive = RepulsiveField.from_workspace(space, eta, d0_m=d0_mm * 1e-3)
@@ -189,6 +191,7 @@ def calibrate(
 
     if rule not in ("paper", "signed"):
         raise InputError(f"--rule: {rule!r}: expected 'paper' or 'signed'")
+    _plot_path(plot)
     recording = read_recording(trace, require=("round", "side"))
     learners = run(
         recording,
@@ -292,6 +295,14 @@ def _point_mm(text: str, option: str) -> np.ndarray:
             f"{MAX_POSITION_MM:g} mm of the device-frame origin"
         )
     return np.asarray(values) * 1e-3
+
+
+def _plot_path(plot: Path | None) -> None:
+    """Refuse a --plot file that cannot be written, before the computation."""
+    if plot is not None:
+        from rehabarm.plots import figure_path
+
+        figure_path(plot, "--plot")
 
 
 @app.command()

@@ -8,21 +8,36 @@ bottom of the figure (y, towards the subject, points down the page).
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from rehabarm.errors import InputError
 from rehabarm.workspace import Workspace
 
-__all__ = ["PAPER_TARGETS_MM", "plot_eta_history", "plot_field", "plot_workspaces", "save"]
+__all__ = [
+    "FIGURE_FORMATS",
+    "PAPER_TARGETS_MM",
+    "figure_path",
+    "plot_eta_history",
+    "plot_field",
+    "plot_workspaces",
+    "save",
+]
 
 #: The paper's reaching targets (Miao et al. 2024, section 3.1), device frame [mm].
 PAPER_TARGETS_MM: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {
     "left": ((-400.0, 200.0), (-230.0, 50.0)),
     "right": ((400.0, 200.0), (230.0, 50.0)),
 }
+
+#: The figure formats rehabarm writes, by file extension: matplotlib's Agg, SVG and PDF
+#: backends, which need nothing outside matplotlib (its PGF needs LaTeX, AVIF a Pillow built
+#: with it).
+FIGURE_FORMATS = ("png", "svg", "pdf")
 
 _COLOURS = {"left": "tab:blue", "right": "tab:orange"}
 
@@ -88,11 +103,32 @@ def plot_workspaces(
     return ax
 
 
-def save(figure: Axes | Figure, path: Any, dpi: int = 150) -> None:
-    """Save a figure, or the figure holding an Axes (PNG, SVG or PDF by the file's extension)."""
+def figure_path(path: str | Path, option: str = "figure") -> Path:
+    """`path` as a figure file: an extension of FIGURE_FORMATS (any case), in a directory that
+    exists. Checked before a figure is computed, so a typo costs nothing; `option` names the
+    path in the message (``"--plot"``)."""
+    path = Path(path)
+    suffix = path.suffix.lower().lstrip(".")
+    if suffix not in FIGURE_FORMATS:
+        got = f"format {suffix!r}" if suffix else "no extension"
+        raise InputError(
+            f"{option} {path}: {got}: expected a file name ending in "
+            f"{', '.join('.' + f for f in FIGURE_FORMATS[:-1])} or .{FIGURE_FORMATS[-1]}"
+        )
+    if not path.parent.is_dir():
+        raise InputError(
+            f"{option} {path}: directory {str(path.parent)!r} does not exist: expected the "
+            "figure in an existing directory"
+        )
+    return path
+
+
+def save(figure: Axes | Figure, path: str | Path, dpi: int = 150) -> None:
+    """Save a figure, or the figure holding an Axes (PNG, SVG or PDF by the file's extension,
+    checked by :func:`figure_path`)."""
     fig = figure if isinstance(figure, Figure) else figure.get_figure()
     assert isinstance(fig, Figure)
-    fig.savefig(path, dpi=dpi)
+    fig.savefig(figure_path(path), dpi=dpi)
 
 
 def plot_field(

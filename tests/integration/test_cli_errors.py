@@ -1,4 +1,4 @@
-"""Options every command shares, refused before any work: ``--seed``."""
+"""Options every command shares, refused before any work: ``--seed`` and ``--plot``."""
 
 from __future__ import annotations
 
@@ -73,3 +73,35 @@ def test_the_largest_seed_reaches_the_core_and_the_store(tmp_path: Path) -> None
     assert ran.returncode == 0, ran.stderr
     listed = run("session", "list", "--db", "sqlite:///s.db", "--json", cwd=tmp_path)
     assert f'"seed": {MAX_SEED}' in listed.stdout
+
+
+@pytest.mark.parametrize(
+    ("args", "fragment"),
+    [
+        # an invalid subject (3000 mm) comes after: the figure path is checked first
+        (["workspace", "--height-mm", "3000", "--plot", "x.xyz"], "--plot x.xyz: format 'xyz'"),
+        (["field", "--height-mm", "3000", "--eta", "400", "--plot", "f.jpeg"], "format 'jpeg'"),
+        (["workspace", "--height-mm", "1765", "--plot", "figure"], "--plot figure: no extension"),
+        (
+            ["calibrate", "absent.csv", "--workspace", "absent.json", "--plot", "eta.gif"],
+            "--plot eta.gif: format 'gif'",
+        ),
+        (
+            ["workspace", "--height-mm", "3000", "--plot", "no/such/dir/ws.png"],
+            "--plot no/such/dir/ws.png: directory 'no/such/dir' does not exist",
+        ),
+    ],
+)
+def test_a_figure_that_cannot_be_written_is_refused_first(
+    tmp_path: Path, args: list[str], fragment: str
+) -> None:
+    line = one_error_line(run(*args, cwd=tmp_path))
+    assert fragment in line
+    if "format" in fragment or "extension" in fragment:
+        assert "expected a file name ending in .png, .svg or .pdf" in line
+
+
+def test_a_figure_format_in_capitals(tmp_path: Path) -> None:
+    result = run(*COMMANDS["workspace"], "--samples", "20000", "--plot", "WS.SVG", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "WS.SVG").read_text().lstrip().startswith("<?xml")
