@@ -40,7 +40,13 @@ SetupOpt = Annotated[
     Path | None, typer.Option("--setup", help="Setup TOML file (examples/setup.toml).")
 ]
 SamplesOpt = Annotated[int, typer.Option("--samples", help="Joint configurations per side.")]
-SeedOpt = Annotated[int, typer.Option("--seed", help="Seed of the workspace sampler.")]
+#: Largest seed: the store keeps a seed in a signed 64-bit column (and the seeds a session
+#: derives from it, such as seed + 1 for its in-silico loop, still fit the core's u64).
+MAX_SEED = 2**63 - 1
+SeedOpt = Annotated[
+    int,
+    typer.Option("--seed", min=0, max=MAX_SEED, help="Seed of the random generators, >= 0."),
+]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print the result as JSON.")]
 D0Opt = Annotated[float, typer.Option("--d0-mm", help="Range of the field d0 [mm].")]
 ResolutionOpt = Annotated[float, typer.Option("--resolution-mm", help="Boundary grid cell [mm].")]
@@ -99,6 +105,7 @@ def workspace(
     """Compute the subject-specific workspace of each handle (Eq 1-4)."""
     from rehabarm.workspace import build_workspaces, workspaces_document
 
+    _plot_path(plot)
     subj = load_subject(subject, height_mm)
     stp = load_setup(setup)
     spaces = build_workspaces(subj, stp, samples=samples, seed=seed, resolution_mm=resolution_mm)
@@ -143,6 +150,7 @@ def field(
     from rehabarm.subject import check_side
     from rehabarm.workspace import build_workspace
 
+    _plot_path(plot)
     subj = load_subject(subject, height_mm)
     space = build_workspace(subj, load_setup(setup), check_side(side), samples=samples, seed=seed)
     repulsive = RepulsiveField.from_workspace(space, eta, d0_m=d0_mm * 1e-3)
@@ -183,6 +191,7 @@ def calibrate(
 
     if rule not in ("paper", "signed"):
         raise InputError(f"--rule: {rule!r}: expected 'paper' or 'signed'")
+    _plot_path(plot)
     recording = read_recording(trace, require=("round", "side"))
     learners = run(
         recording,
@@ -250,6 +259,8 @@ def indicators(
         if start_mm is None or end_mm is None:
             raise InputError("--segmentation targets needs --start-mm X,Y and --end-mm X,Y")
         start, end = _point_mm(start_mm, "--start-mm"), _point_mm(end_mm, "--end-mm")
+        if not 0.0 < radius_mm <= 1000.0:
+            raise InputError(f"--radius-mm {radius_mm:g}: expected a target radius in (0, 1000] mm")
         mirror = np.array([-1.0, 1.0])
         targets = {
             "left": Targets(tuple(start), tuple(end), radius_mm * 1e-3),
@@ -272,13 +283,26 @@ def indicators(
 
 def _point_mm(text: str, option: str) -> np.ndarray:
     """'x,y' in millimetres -> metres."""
+    from rehabarm.recording import MAX_POSITION_MM
+
     try:
         values = [float(v) for v in text.split(",")]
     except ValueError:
         values = []
-    if len(values) != 2 or not np.isfinite(values).all():
-        raise InputError(f"{option}: {text!r}: expected two numbers 'x,y' in mm")
+    if len(values) != 2 or not (np.abs(values) <= MAX_POSITION_MM).all():
+        raise InputError(
+            f"{option}: {text!r}: expected two numbers 'x,y' in mm, each within "
+            f"{MAX_POSITION_MM:g} mm of the device-frame origin"
+        )
     return np.asarray(values) * 1e-3
+
+
+def _plot_path(plot: Path | None) -> None:
+    """Refuse a --plot file that cannot be written, before the computation."""
+    if plot is not None:
+        from rehabarm.plots import figure_path
+
+        figure_path(plot, "--plot")
 
 
 @app.command()
