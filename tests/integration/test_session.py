@@ -570,3 +570,26 @@ def test_a_reach_broken_into_pieces_is_read_as_too_slow(
         assert side.decision["k_next"] > side.k  # more assistance, not less
         pieces.append(side.measured["duration_s"] < side.desired["duration_s"])
     assert any(pieces)  # one piece read shorter than desired: "too fast" without the reading
+
+
+def test_the_mirror_leader_is_the_side_the_subject_is_not_affected_on(
+    tmp_path: Path, subject: Subject, spaces
+) -> None:
+    """The affected side comes from the subject, not from the scores: a subject affected on the
+    left with the default (healthy) scores follows with the left, the right leading. Before,
+    the left led whenever the scores were equal. Scores that disagree with it are refused."""
+    source = write_protocol(tmp_path, mirror_protocol("unaffected"))
+    left = subject.model_copy(update={"affected_side": "left"})
+    result = SessionRunner(
+        source.protocol, left, workspaces=spaces, seed=0, keep_samples=True
+    ).run()
+    samples = result.samples
+    assert samples is not None
+    force = {
+        s: np.hypot(samples[f"{s}_fx_coupling_n"], samples[f"{s}_fy_coupling_n"]) for s in SIDES
+    }
+    assert (force["right"] == 0.0).all()  # the leader feels none
+    assert force["left"].max() > 0.5  # the follower is pulled to the mirror image
+    assert np.mean(force["left"] > 0.01) > 0.5
+    with pytest.raises(InputError, match="the right side scores lower"):
+        SessionRunner(source.protocol, left, workspaces=spaces, fm_ue={"left": 66, "right": 30})
