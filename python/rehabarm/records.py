@@ -105,7 +105,7 @@ class RoundRecord:
     phase: str  #: name of the protocol phase
     task: Task
     level: int | None  #: difficulty level of the phase (0-based), None if it has none
-    started_s: float  #: session time at its start [s]
+    started_s: float  #: session time at its start [s]: the loop's clock at its first sample
     duration_s: float  #: its length [s]
     status: Literal["done", "faulted"]
     sides: dict[str, SideRound]  #: "left", "right"
@@ -124,7 +124,7 @@ class RoundRecord:
 class EventRecord:
     """A safety or operator event: when, in which round, what, and the values behind it."""
 
-    time_s: float  #: session time [s]
+    time_s: float  #: session time when it took effect [s]: the session loop's clock
     round: int | None
     kind: Literal["fault", "operator", "session"]
     cause: str  #: e.g. "ForceLimit", "Pause", "Aborted"

@@ -47,8 +47,7 @@ class Operator:
         self._lock = threading.RLock()
         self._loop: ControlLoop | None = None
         self._estop = False  #: an e-stop asked while no loop existed
-        self._waiting = False  #: the session waits for a resume after a fault
-        self._resumed = threading.Event()
+        self._resumed = threading.Event()  #: the operator resumed (what a waiting session awaits)
         self._stopped = threading.Event()
 
     # -- the operator's thread ----------------------------------------------------------------
@@ -56,11 +55,13 @@ class Operator:
         """pause, resume, estop or reset: the supervisor's state after it, and when it took
         effect on the loop's clock [s] (None: no loop yet). Thread-safe.
 
+        A resume goes on from a pause, or after a fault once it is reset (an arm and a start).
+
         Raises
         ------
         CommandRefusedError
             Refused by the supervisor (the message names the check that fails), or a resume
-            before the fault is reset.
+            before the fault is reset or with nothing to resume.
         SessionError
             No loop to command yet (a reset, pause or resume while the session is prepared).
         """
@@ -79,15 +80,19 @@ class Operator:
                     f"{name}: the session is being prepared and the robot's loop is not "
                     f"running yet{latched}"
                 )
-            if name == "resume" and self._waiting:
-                return self._resume_after_fault(loop)
+            if name == "resume":
+                return self._resume(loop)
             return loop.command_timed(name)
 
-    def _resume_after_fault(self, loop: ControlLoop) -> tuple[str, float | None]:
+    def _resume(self, loop: ControlLoop) -> tuple[str, float | None]:
         state = loop.command("status")
         if state == "fault":
-            raise CommandRefusedError("resume refused: the fault is still latched: reset it first")
-        if state == "idle":
+            raise CommandRefusedError(
+                "resume refused in state fault: the fault is still latched: reset it first"
+            )
+        if state == "running":
+            raise CommandRefusedError("resume refused in state running: nothing to resume")
+        if state == "idle":  # after a reset: the robot holds until this arm and start
             state = loop.command("arm")
         # both refused while a handle is pushed (the small-force check)
         answer = loop.command_timed("resume" if state == "paused" else "start")
@@ -108,6 +113,7 @@ class Operator:
         """The session's loop (None: it ended). An e-stop latched before reaches it at once."""
         with self._lock:
             self._loop = loop
+            self._resumed.clear()
             if loop is not None and self._estop:
                 loop.command("estop")
                 self._estop = False
@@ -118,9 +124,6 @@ class Operator:
         the operator stops the session."""
         if not self.present:
             raise SessionError(f"{why}; no operator to reset and resume (the command line)")
-        with self._lock:
-            self._waiting = True
-            self._resumed.clear()
         try:
             while True:
                 if self._stopped.is_set():
@@ -131,5 +134,4 @@ class Operator:
                     return
                 self._resumed.wait(POLL_S)
         finally:
-            with self._lock:
-                self._waiting = False
+            self._resumed.clear()  # taken: the next wait needs a resume of its own

@@ -175,6 +175,7 @@ class SessionRunner:
         self._writer: Any = None
         self._timing: dict[str, float] = {}
         self._kept: list[pa.Table] = []
+        self._now_s = 0.0  #: the session's time: the loop's clock at its latest sample
         self.affected_side = None if subject.affected_side == "none" else subject.affected_side
 
     # -- the loop ---------------------------------------------------------------------------
@@ -232,6 +233,7 @@ class SessionRunner:
                 rows = loop.advance(ticks)
             if sink is not None:
                 sink(rows)
+            self._clock(loop, rows)
             return rows, loop.faults()
         parts: list[Columns] = []
         faults: list[dict[str, Any]] = []
@@ -250,7 +252,15 @@ class SessionRunner:
                 sink(part)
         if not parts:
             raise SessionError("the loop sent no telemetry: is the device talking?")
-        return {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}, faults
+        rows = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+        self._clock(loop, rows)
+        return rows, faults
+
+    def _clock(self, loop: ControlLoop, rows: Columns) -> None:
+        """The session's time: its loop's clock at the latest sample (events are stored on
+        it); the pre-training sweep's loop has a clock of its own."""
+        if loop is self.loop and len(rows["t_s"]):
+            self._now_s = float(rows["t_s"][-1])
 
     def _idle(self, loop: ControlLoop, result: SessionResult, index: int) -> None:
         """While the robot holds between rounds: the heartbeat, the live view told, and each
@@ -259,6 +269,7 @@ class SessionRunner:
         part = loop.advance(1) if loop.mode == "stepped" else loop.drain()
         if len(part["t_s"]):
             self._tell("samples", {"round": None, **part})
+            self._clock(loop, part)
         self._record_faults(result, loop.faults(), index)
 
     def _tell(self, kind: str, data: Any) -> None:
@@ -284,6 +295,7 @@ class SessionRunner:
         controllers = self._controllers()
         result = SessionResult(rounds=[], events=[], status="finished", session_id=session_id)
         self._timing = {}
+        self._now_s = 0.0
         if self.history and controllers:
             self._pretrain_from_history(controllers, result)
         if self.pretrain and controllers and self.protocol.difficulty.pretrain_rounds:
@@ -310,7 +322,7 @@ class SessionRunner:
         except BaseException as exc:  # whatever stops it, the session is stored as aborted
             reason = str(exc) if isinstance(exc, SessionError) else f"{type(exc).__name__}: {exc}"
             result.status, result.reason = "aborted", reason
-            event = EventRecord(result.simulated_s, None, "session", "Aborted", {"reason": reason})
+            event = EventRecord(self._now_s, None, "session", "Aborted", {"reason": reason})
             self._event(result, event)
             if not isinstance(exc, SessionError):
                 raise
@@ -374,7 +386,7 @@ class SessionRunner:
     def _round_event(self, result: SessionResult, cause: str, values: dict[str, Any]) -> None:
         """A session event about the round being measured (the next to be stored)."""
         self._event(
-            result, EventRecord(result.simulated_s, len(result.rounds), "session", cause, values)
+            result, EventRecord(self._now_s, len(result.rounds), "session", cause, values)
         )
 
     def _want(self, phase: Phase) -> DesiredIndicators:
@@ -418,7 +430,6 @@ class SessionRunner:
         for attempt in range(1, attempts + 1):
             index = len(result.rounds)
             self._ensure_running(loop, result, index)
-            t0 = result.simulated_s
             for side in SIDES:
                 loop.set_levels(side, k[side], eta[side])
             leader = self.protocol.coupling.leader_side(self.affected_side or "none")
@@ -429,6 +440,7 @@ class SessionRunner:
             rows, faults = self._run_ticks(
                 loop, round(planned.duration_s * loop.rate_hz), self._sink(index)
             )
+            t0 = float(rows["t_s"][0])  # the round's start on the session's (the loop's) clock
             if not faults:
                 result.simulated_s += planned.duration_s
                 sides = {
@@ -511,8 +523,9 @@ class SessionRunner:
             self._recover(loop, cause, f"before the first round: fault {cause}", result, 0)
             return
         try:
-            loop.command("arm")
-            self._start_when_released(loop)
+            if loop.command("status") == "idle":  # (an operator's resume may have started it)
+                loop.command("arm")
+                self._start_when_released(loop)
         except CommandRefusedError as exc:
             raise SessionError(f"the robot cannot start: {exc}") from None
 

@@ -128,13 +128,15 @@ def test_an_estop_is_streamed_as_events_and_the_end_as_aborted(tmp_path: Path) -
                 if msg["type"] == "frame" and msg["state"] == "running":
                     break
             assert c.post("/api/estop", headers=CSRF).json() == {"ok": True, "state": "fault"}
-            events, states = [], []
+            events, states, rounds = [], [], []
             while len(events) < 2 or "fault" not in states:  # the frames say fault too
                 msg = ws.receive_json()
                 if msg["type"] == "event":
                     events.append(msg)
                 elif msg["type"] == "frame":
                     states.append(msg["state"])
+                elif msg["type"] == "round":  # the faulted round ends at its fault
+                    rounds.append(msg)
             assert (events[0]["kind"], events[0]["cause"]) == ("operator", "EStop")
             assert (events[1]["kind"], events[1]["cause"]) == ("fault", "EStop")
             assert events[1]["round"] == 0
@@ -142,7 +144,7 @@ def test_an_estop_is_streamed_as_events_and_the_end_as_aborted(tmp_path: Path) -
             assert c.post("/api/sessions/current/stop", headers=CSRF).status_code == 200
             got = _collect(ws, until_status="aborted")
     assert "stopped by the operator" in got[-1]["reason"]
-    faulted = [m for m in got if m["type"] == "round"]
+    faulted = rounds + [m for m in got if m["type"] == "round"]
     assert faulted[0]["status"] == "faulted"
 
 
