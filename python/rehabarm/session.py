@@ -385,9 +385,7 @@ class SessionRunner:
 
     def _round_event(self, result: SessionResult, cause: str, values: dict[str, Any]) -> None:
         """A session event about the round being measured (the next to be stored)."""
-        self._event(
-            result, EventRecord(self._now_s, len(result.rounds), "session", cause, values)
-        )
+        self._event(result, EventRecord(self._now_s, len(result.rounds), "session", cause, values))
 
     def _want(self, phase: Phase) -> DesiredIndicators:
         """A reach phase's desired indicators (Eq 15-19) as its rounds are measured
