@@ -15,9 +15,10 @@ import zipfile
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 from fastapi import FastAPI, HTTPException, Request, WebSocket, WebSocketDisconnect
+from fastapi import Path as PathParam
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse, RedirectResponse, Response
 from fastapi.staticfiles import StaticFiles
@@ -29,6 +30,7 @@ from rehabarm.protocol import ProtocolSource
 from rehabarm.server import messages as m
 from rehabarm.server.context import Context
 from rehabarm.server.live import Client, event_message, round_row
+from rehabarm.store.schema import MAX_ID
 
 __all__ = ["build_app"]
 
@@ -36,6 +38,9 @@ STATIC = Path(__file__).parent / "static"
 _FILE_NAME = re.compile(r"^[A-Za-z0-9_-][A-Za-z0-9_.-]{0,127}$")
 _DEVICE = re.compile(r"^(sim|udp://[A-Za-z0-9.\-\[\]:]+:\d{1,5})$")
 COMMANDS = ("pause", "resume", "stop", "reset")
+# lt, not le: FastAPI's schema writes bounds as floats, in which 2^63 - 1 is 2^63
+SubjectId = Annotated[int, PathParam(ge=1, lt=MAX_ID + 1, description="a subject's id")]
+SessionId = Annotated[int, PathParam(ge=1, lt=MAX_ID + 1, description="a session's id")]
 
 
 def build_app(ctx: Context) -> FastAPI:
@@ -139,11 +144,11 @@ def _subject_routes(app: FastAPI, ctx: Context) -> None:
         return ctx.subject_view(ctx.store.subject(new_id))
 
     @app.get("/api/subjects/{subject_id}", response_model=m.Subject)
-    def subject(subject_id: int) -> m.Subject:
+    def subject(subject_id: SubjectId) -> m.Subject:
         return ctx.subject_view(ctx.stored_subject(subject_id))
 
     @app.put("/api/subjects/{subject_id}", response_model=m.Subject)
-    def update(subject_id: int, body: m.SubjectIn) -> m.Subject:
+    def update(subject_id: SubjectId, body: m.SubjectIn) -> m.Subject:
         old = ctx.stored_subject(subject_id)
         config = ctx.subject_config(body, keep=old.config)
         try:
@@ -153,7 +158,7 @@ def _subject_routes(app: FastAPI, ctx: Context) -> None:
         return ctx.subject_view(ctx.store.subject(subject_id))
 
     @app.get("/api/subjects/{subject_id}/workspace", response_model=m.WorkspaceOut)
-    def workspace(subject_id: int) -> m.WorkspaceOut:
+    def workspace(subject_id: SubjectId) -> m.WorkspaceOut:
         stored = ctx.stored_subject(subject_id)
         spaces = ctx.workspaces(stored)
         return m.WorkspaceOut(
@@ -249,7 +254,7 @@ def _session_routes(app: FastAPI, ctx: Context) -> None:
         return _command(ctx, "estop")
 
     @app.get("/api/sessions/{session_id}", response_model=m.SessionDetail)
-    def session(session_id: int) -> m.SessionDetail:
+    def session(session_id: SessionId) -> m.SessionDetail:
         info = ctx.session_info(session_id)
         rounds = [m.RoundRow(**round_row(r)) for r in ctx.store.rounds(session_id)]
         events = [
@@ -259,12 +264,12 @@ def _session_routes(app: FastAPI, ctx: Context) -> None:
         return m.SessionDetail(**{**_summary(info), "rounds": rounds, "events": events})
 
     @app.get("/api/sessions/{session_id}/report", include_in_schema=False)
-    def report(session_id: int) -> RedirectResponse:
+    def report(session_id: SessionId) -> RedirectResponse:
         ctx.session_info(session_id)
         return RedirectResponse(f"/api/sessions/{session_id}/report/index.html", 307)
 
     @app.get("/api/sessions/{session_id}/report/{name}", include_in_schema=False)
-    def report_file(session_id: int, name: str) -> FileResponse:
+    def report_file(session_id: SessionId, name: str) -> FileResponse:
         if not _FILE_NAME.fullmatch(name):
             raise HTTPException(404, f"no report file {name!r}")
         folder = ctx.report(session_id)
@@ -274,7 +279,7 @@ def _session_routes(app: FastAPI, ctx: Context) -> None:
         return FileResponse(path)
 
     @app.get("/api/sessions/{session_id}/export", include_in_schema=False)
-    def export(session_id: int, format: str = "parquet") -> FileResponse:
+    def export(session_id: SessionId, format: str = "parquet") -> FileResponse:
         if format not in ("parquet", "csv"):
             raise HTTPException(422, f"format = {format!r}: expected parquet or csv")
         ctx.session_info(session_id)

@@ -22,6 +22,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from rehabarm.config import within
+from rehabarm.store.schema import MAX_ID
 
 __all__ = [
     "MESSAGES",
@@ -133,7 +134,8 @@ class ProtocolInfo(_Out):
 
 
 class SessionStart(_In):
-    subject_id: int
+    # lt, not le: FastAPI's schema writes bounds as floats, in which 2^63 - 1 is 2^63
+    subject_id: int = Field(ge=1, lt=MAX_ID + 1, description="a subject's id")
     protocol: str = Field(min_length=1, description="a name from GET /api/protocols")
     device: str | None = Field(None, description="sim or udp://HOST:PORT (default: --device)")
 

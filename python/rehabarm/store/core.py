@@ -198,9 +198,10 @@ class Store:
             raise InputError(f"seed {seed!r}: expected None or an integer of 64 bits")
         pid = os.getpid()
         with self._errors("starting a session"), self._write() as conn:
-            for table, key in ((subjects, subject_id), (setups, setup_id)):
+            for table, value in ((subjects, subject_id), (setups, setup_id)):
+                key = rows.row_id(value, self.url, table.name[:-1], conn.dialect.name)
                 if conn.execute(sa.select(table.c.id).where(table.c.id == key)).first() is None:
-                    raise InputError(f"{self.url}: no {table.name[:-1]} with id {key!r}")
+                    raise InputError(f"{self.url}: no {table.name[:-1]} with id {key}")
             return conn.execute(
                 sa.insert(sessions).returning(sessions.c.id),
                 {
@@ -338,10 +339,11 @@ class Store:
 
     def session(self, session_id: int) -> SessionInfo:
         """One session; InputError if there is none with this id."""
-        with self._errors(f"reading session {session_id}"), self.engine.connect() as conn:
-            row = conn.execute(rows.session_query().where(sessions.c.id == session_id)).first()
+        key = rows.row_id(session_id, self.url, "session", self.engine.dialect.name)
+        with self._errors(f"reading session {key}"), self.engine.connect() as conn:
+            row = conn.execute(rows.session_query().where(sessions.c.id == key)).first()
         if row is None:
-            raise InputError(f"{self.url}: no session with id {session_id}")
+            raise InputError(f"{self.url}: no session with id {key}")
         return rows.session_info(row)
 
     def protocol_text(self, session_id: int) -> str:

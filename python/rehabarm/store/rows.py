@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import datetime as dt
 import math
+import operator
 import os
 from pathlib import Path
 from typing import Any
@@ -18,6 +19,8 @@ from rehabarm.errors import InputError
 from rehabarm.records import TASKS, EventRecord, RoundRecord, SessionInfo, SideRound
 from rehabarm.store.schema import (
     INDICATOR_COLUMNS,
+    MAX_ID,
+    MAX_IDS,
     events,
     rounds,
     sample_chunks,
@@ -40,6 +43,19 @@ def aware(value: dt.datetime | None) -> dt.datetime | None:
 
 def as_float(value: float | None) -> float:
     return math.nan if value is None else float(value)
+
+
+def row_id(value: Any, url: str, what: str, dialect: str) -> int:
+    """`value` as the id of a `what` to look up on the backend `dialect`; the InputError of a
+    missing one for an id outside 1 to the backend's MAX_IDS (no row has it, and the drivers
+    cannot bind the larger ones)."""
+    try:
+        key = operator.index(value)
+    except TypeError:
+        raise InputError(f"{what} id {value!r}: expected an integer") from None
+    if not 1 <= key <= MAX_IDS.get(dialect, MAX_ID):
+        raise InputError(f"{url}: no {what} with id {key}")
+    return key
 
 
 def check_dict(value: Any, what: str) -> None:

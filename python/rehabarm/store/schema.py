@@ -17,8 +17,22 @@ from sqlalchemy.types import TypeDecorator
 
 from rehabarm.errors import InputError
 
-__all__ = ["NONFINITE", "Document", "Real", "from_document", "metadata", "to_document"]
+__all__ = [
+    "MAX_ID",
+    "MAX_IDS",
+    "NONFINITE",
+    "Document",
+    "Real",
+    "from_document",
+    "metadata",
+    "to_document",
+]
 
+#: The largest id a row can have on each backend: the id columns are INTEGER, of 64 bits on
+#: SQLite and 32 on PostgreSQL; ids start at 1.
+MAX_IDS = {"sqlite": 2**63 - 1, "postgresql": 2**31 - 1}
+#: The largest id on any backend (the dashboard's bound of an id).
+MAX_ID = max(MAX_IDS.values())
 #: How non-finite floats are written inside JSON documents.
 NONFINITE = {"NaN": math.nan, "Infinity": math.inf, "-Infinity": -math.inf}
 

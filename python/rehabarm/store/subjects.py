@@ -51,9 +51,10 @@ def listing(conn: sa.Connection) -> list[StoredSubject]:
 
 
 def get(conn: sa.Connection, url: str, subject_id: int) -> StoredSubject:
-    row = conn.execute(sa.select(subjects).where(subjects.c.id == subject_id)).first()
+    key = rows.row_id(subject_id, url, "subject", conn.dialect.name)
+    row = conn.execute(sa.select(subjects).where(subjects.c.id == key)).first()
     if row is None:
-        raise InputError(f"{url}: no subject with id {subject_id!r}")
+        raise InputError(f"{url}: no subject with id {key}")
     return _record(row)
 
 
