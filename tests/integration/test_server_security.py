@@ -6,12 +6,13 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from urllib.parse import quote
 
 import pytest
 from starlette.testclient import WebSocketDenialResponse
 
 from rehabarm.errors import InputError
-from rehabarm.server import run
+from rehabarm.server import create_app, run
 from rehabarm.server.security import check_bind
 from serverkit import BASE, CSRF, WS, client
 
@@ -136,3 +137,48 @@ def test_without_a_token_only_a_local_host_header_is_served(tmp_path: Path) -> N
         assert "Host 'evil.example:8000' is not served" in r.json()["detail"]
         for host in ("127.0.0.1:8000", "localhost:8000", "[::1]:8000", "localhost"):
             assert c.get("/api/health", headers={"Host": host}).status_code == 200, host
+
+
+@pytest.mark.parametrize(
+    ("token", "position"),
+    [("tökén-0f-the-op3rator", 2), ("k3y 0f the op3rator", 4), ("k3y-0f-the-op3rator\t", 20)],
+)
+def test_a_token_a_header_cannot_carry_is_refused_at_start(
+    tmp_path: Path, token: str, position: int
+) -> None:
+    """Headers are latin-1 and a space ends a Bearer token: only 0x21-0x7e can be sent."""
+    for host in ("127.0.0.1", "0.0.0.0"):
+        with pytest.raises(
+            InputError, match=f"outside printable ASCII .the first at position {position}"
+        ):
+            check_bind(host, token)
+    with pytest.raises(InputError, match=r"expected letters, digits and ASCII punctuation"):
+        create_app(f"sqlite:///{tmp_path / 'dash.db'}", token=token)
+    assert not (tmp_path / "dash.db").exists()  # refused before the database was opened
+    done = _serve("--token", token, cwd=tmp_path)
+    assert done.returncode == 2
+    assert done.stderr.startswith("rehabarm: error: --token has ")
+    assert done.stderr.count("\n") == 1  # one line, no traceback
+    assert token.strip() not in done.stderr  # the secret is not echoed
+    assert not (tmp_path / "rehabarm.db").exists()
+
+
+def test_a_token_of_every_printable_ascii_character_works_as_header_and_cookie(
+    tmp_path: Path,
+) -> None:
+    """; , " and \\ end or escape a cookie value: the cookie carries the token percent-encoded."""
+    token = "".join(chr(c) for c in range(0x21, 0x7F))
+    check_bind("0.0.0.0", token)
+    with client(tmp_path, token=token) as c:
+        assert c.get("/api/health", headers={"Authorization": f"Bearer {token}"}).status_code == 200
+        assert c.get("/api/health").status_code == 401
+        login = c.get(f"/?token={quote(token, safe='')}", follow_redirects=False)
+        assert login.status_code == 303
+        value = login.headers["set-cookie"].split(";", 1)[0].removeprefix("rehabarm_token=")
+        assert not set(value) & set(' ;,"\\')  # a cookie-octet string (RFC 6265)
+        c.cookies.set("rehabarm_token", value)
+        assert c.get("/").status_code == 200
+        assert c.get("/api/health").status_code == 200
+        c.cookies.clear()
+        c.cookies.set("rehabarm_token", quote(token[:-1], safe=""))
+        assert c.get("/api/health").status_code == 401

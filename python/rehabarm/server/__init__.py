@@ -11,7 +11,7 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from rehabarm.server.security import check_bind
+from rehabarm.server.security import check_bind, check_token
 
 if TYPE_CHECKING:
     from fastapi import FastAPI
@@ -37,7 +37,8 @@ def create_app(
     db : the session database URL or path (rehabarm.store.open_store)
     device : "sim" or "udp://HOST:PORT", the default device of new sessions
     protocols : a directory whose ``*.toml`` are offered beside the builtin protocols
-    token : the access token every request must carry (rehabarm.server.security); None: none
+    token : the access token every request must carry (rehabarm.server.security); None: none;
+        InputError (before the database is opened) unless printable ASCII without spaces
     workspace_samples : joint configurations per side for a subject's workspace
     """
     from rehabarm.server.app import build_app
@@ -45,6 +46,7 @@ def create_app(
     from rehabarm.server.security import Guard
     from rehabarm.store import open_store
 
+    check_token(token)
     sources = load_protocols(None if protocols is None else Path(protocols))
     store = open_store(db)
     ctx = Context(store, str(db), device, sources, setup, workspace_samples)
@@ -63,7 +65,7 @@ def run(
     token: str | None = None,
 ) -> None:
     """Serve the dashboard until interrupted; InputError (before anything starts) for a
-    non-local `host` without a `token`."""
+    non-local `host` without a `token`, or a token that check_token refuses."""
     import uvicorn
 
     check_bind(host, token)

@@ -21,7 +21,7 @@ import json
 from collections.abc import Awaitable, Callable, MutableMapping
 from http.cookies import CookieError, SimpleCookie
 from typing import Any
-from urllib.parse import parse_qs
+from urllib.parse import parse_qs, quote, unquote
 
 from rehabarm.errors import InputError
 
@@ -32,6 +32,7 @@ __all__ = [
     "MIN_TOKEN_CHARS",
     "Guard",
     "check_bind",
+    "check_token",
     "is_local",
 ]
 
@@ -56,10 +57,28 @@ def is_local(host: str) -> bool:
     return host.strip("[]").lower() in LOCAL_HOSTS
 
 
-def check_bind(host: str, token: str | None) -> None:
-    """Refuse (InputError) a non-local bind without a token, or with one too short to guess."""
-    if token is not None and not token.strip():
+def check_token(token: str | None) -> None:
+    """Refuse (InputError) a token that is empty or not printable ASCII without spaces (0x21 to
+    0x7e): an ``Authorization`` header carries latin-1 only, so such a token could never be
+    given as ``Bearer T``."""
+    if token is None:
+        return
+    if not token.strip():
         raise InputError("--token is empty: " + _HOW)
+    bad = [i for i, ch in enumerate(token) if not "\x21" <= ch <= "\x7e"]
+    if bad:
+        raise InputError(
+            f"--token has {len(bad)} character(s) outside printable ASCII (the first at "
+            f"position {bad[0] + 1}): a space, a control character or a non-ASCII one such as é "
+            "cannot be sent in an Authorization header; expected letters, digits and ASCII "
+            f"punctuation (0x21-0x7e); {_HOW}"
+        )
+
+
+def check_bind(host: str, token: str | None) -> None:
+    """Refuse (InputError) a token that :func:`check_token` refuses, a non-local bind without
+    a token, or with one too short to guess."""
+    check_token(token)
     if is_local(host):
         return
     if token is None:
@@ -121,7 +140,8 @@ class Guard:
             if path == "/" and given is not None and scope["type"] == "http":
                 if not hmac.compare_digest(given.encode(), self.token.encode()):
                     return 401, _LOGIN_PAGE.format(why="That token is wrong."), []
-                cookie = f"{COOKIE}={self.token}; HttpOnly; SameSite=Strict; Path=/"
+                value = quote(self.token, safe="")  # a cookie value holds no ; , " or \
+                cookie = f"{COOKIE}={value}; HttpOnly; SameSite=Strict; Path=/"
                 return 303, "", [("location", "/"), ("set-cookie", cookie)]
             if not self._authorised(headers):
                 if api:
@@ -158,7 +178,7 @@ class Guard:
         except CookieError:  # a malformed header carries no token
             return False
         morsel = cookies.get(COOKIE)
-        return morsel is not None and hmac.compare_digest(morsel.value.encode(), want)
+        return morsel is not None and hmac.compare_digest(unquote(morsel.value).encode(), want)
 
 
 _LOGIN_PAGE = """<!doctype html>
