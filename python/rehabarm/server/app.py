@@ -38,6 +38,7 @@ STATIC = Path(__file__).parent / "static"
 _FILE_NAME = re.compile(r"^[A-Za-z0-9_-][A-Za-z0-9_.-]{0,127}$")
 _DEVICE = re.compile(r"^(sim|udp://[A-Za-z0-9.\-\[\]:]+:\d{1,5})$")
 COMMANDS = ("pause", "resume", "stop", "reset")
+ECHO_CHARS = 60  #: the longest part of a value that an error message echoes
 # lt, not le: FastAPI's schema writes bounds as floats, in which 2^63 - 1 is 2^63
 SubjectId = Annotated[int, PathParam(ge=1, lt=MAX_ID + 1, description="a subject's id")]
 SessionId = Annotated[int, PathParam(ge=1, lt=MAX_ID + 1, description="a session's id")]
@@ -96,7 +97,7 @@ def _errors(app: FastAPI) -> None:
 
     @app.exception_handler(ConfigError)
     async def config(_: Request, exc: ConfigError) -> JSONResponse:
-        return JSONResponse({"detail": str(exc)}, status_code=422)
+        return JSONResponse({"detail": config_message(exc)}, status_code=422)
 
     @app.exception_handler(StoreError)
     async def store(_: Request, exc: StoreError) -> JSONResponse:
@@ -118,8 +119,32 @@ def validation_message(errors: Any) -> str:
         elif err.get("type") == "extra_forbidden":
             parts.append(f"{where}: unknown field")
         else:
-            parts.append(f"{where} = {err.get('input')!r}: {msg}")
+            parts.append(f"{where} = {echo(err.get('input'))}: {msg}")
     return "; ".join(parts) or "invalid request"
+
+
+def config_message(exc: ConfigError) -> str:
+    """A ConfigError's message, its field and value cut as :func:`echo` cuts them."""
+    where = f"{exc.source}: {_cut(exc.field)}" if exc.field else exc.source
+    got = "" if exc.value is None else f" = {echo(exc.value)}"
+    return f"{where}{got}: {exc.expected}"
+
+
+def echo(value: Any) -> str:
+    """`value` as an error message shows it: its repr, cut after ECHO_CHARS characters and
+    followed by the value's size."""
+    if isinstance(value, str):
+        return _cut(repr(value), f"{len(value)} characters")
+    if isinstance(value, list | tuple | dict):
+        return _cut(repr(value), f"{len(value)} item{'s' if len(value) != 1 else ''}")
+    return _cut(repr(value))
+
+
+def _cut(text: str, size: str | None = None) -> str:
+    """`text` as it is, or its first ECHO_CHARS characters and `size` (by default its own)."""
+    if len(text) <= ECHO_CHARS:
+        return text
+    return f"{text[:ECHO_CHARS]}... ({size or f'{len(text)} characters'})"
 
 
 def _not_found(exc: InputError) -> HTTPException:
