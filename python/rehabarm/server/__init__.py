@@ -43,7 +43,7 @@ def create_app(
     """
     from rehabarm.server.app import build_app
     from rehabarm.server.context import Context, load_protocols
-    from rehabarm.server.security import Guard
+    from rehabarm.server.security import BodyLimit, Guard
     from rehabarm.store import open_store
 
     check_token(token)
@@ -51,6 +51,7 @@ def create_app(
     store = open_store(db)
     ctx = Context(store, str(db), device, sources, setup, workspace_samples)
     app = build_app(ctx)
+    app.add_middleware(BodyLimit)  # inside the guard: a refused request's body is never read
     app.add_middleware(Guard, token=token)
     return app
 

@@ -12,6 +12,8 @@
   WebSockets from a foreign Origin are refused the same way.
 * Host: without a token only a local Host header (localhost, 127.0.0.1, [::1]) is served, so a
   page on another site cannot reach the local server by DNS rebinding.
+* Body size: a request body over :data:`MAX_BODY_BYTES` is answered 413 before any route reads
+  it (:class:`BodyLimit`), whether it declares its length or comes in chunks.
 """
 
 from __future__ import annotations
@@ -29,7 +31,9 @@ __all__ = [
     "COOKIE",
     "CSRF_HEADER",
     "LOCAL_HOSTS",
+    "MAX_BODY_BYTES",
     "MIN_TOKEN_CHARS",
+    "BodyLimit",
     "Guard",
     "check_bind",
     "check_token",
@@ -41,6 +45,9 @@ MIN_TOKEN_CHARS = 16  #: the shortest token accepted for a non-local bind
 COOKIE = "rehabarm_token"
 CSRF_HEADER = "x-rehabarm-request"
 UNSAFE_METHODS = ("POST", "PUT", "PATCH", "DELETE")
+#: The largest request body served [bytes]: the largest legitimate one (a subject with its joint
+#: ranges, a session start) is a few kB.
+MAX_BODY_BYTES = 1024 * 1024
 _HOW = (
     "give --token T (or set REHABARM_TOKEN), at least 16 characters, e.g. from "
     "python -c 'import secrets; print(secrets.token_urlsafe())'"
@@ -179,6 +186,72 @@ class Guard:
             return False
         morsel = cookies.get(COOKIE)
         return morsel is not None and hmac.compare_digest(unquote(morsel.value).encode(), want)
+
+
+class BodyLimit:
+    """ASGI middleware answering 413 to a request body over `max_bytes`.
+
+    A ``Content-Length`` over the limit is refused before a byte is read; otherwise the body is
+    read here, counting the bytes of every chunk, and handed on whole once it ends within the
+    limit. The rest of a refused body is left unread (the server discards it).
+    """
+
+    def __init__(self, app: ASGIApp, max_bytes: int = MAX_BODY_BYTES) -> None:
+        self.app = app
+        self.max_bytes = max_bytes
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        declared = _content_length(scope)
+        if declared is not None and declared > self.max_bytes:
+            await self._refuse(send, f"Content-Length {declared}")
+            return
+        chunks: list[bytes] = []
+        size = 0
+        while True:
+            first = await receive()
+            if first["type"] != "http.request":  # the client left: the app is told so
+                break
+            chunk = first.get("body", b"")
+            size += len(chunk)
+            if size > self.max_bytes:
+                await self._refuse(send, f"more than {self.max_bytes} bytes")
+                return
+            chunks.append(chunk)
+            if not first.get("more_body", False):
+                first = {"type": "http.request", "body": b"".join(chunks), "more_body": False}
+                break
+        replayed = False
+
+        async def replay() -> MutableMapping[str, Any]:
+            nonlocal replayed
+            if not replayed:
+                replayed = True
+                return first
+            return await receive()
+
+        await self.app(scope, replay, send)
+
+    async def _refuse(self, send: Send, what: str) -> None:
+        limit = self.max_bytes
+        detail = (
+            f"request body of {what}: expected at most {limit} bytes ({limit / 2**20:g} MiB); "
+            "a subject or a session start is a few kB"
+        )
+        await _respond(send, 413, {"detail": detail}, [])
+
+
+def _content_length(scope: Scope) -> int | None:
+    """The request's Content-Length, or None when it has none (chunked) or an unreadable one."""
+    for key, value in scope["headers"]:
+        if key.lower() == b"content-length":
+            try:
+                return int(value)
+            except ValueError:
+                return None
+    return None
 
 
 _LOGIN_PAGE = """<!doctype html>
