@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import io
+import logging
 import os
 import subprocess
 import sys
@@ -9,12 +11,15 @@ from pathlib import Path
 from urllib.parse import quote
 
 import pytest
+import websockets.exceptions
+import websockets.sync.client
 from starlette.testclient import WebSocketDenialResponse
 
 from rehabarm.errors import InputError
 from rehabarm.server import create_app, run
+from rehabarm.server.logs import RedactToken
 from rehabarm.server.security import check_bind
-from serverkit import BASE, CSRF, WS, client
+from serverkit import BASE, CSRF, WS, Served, client, serve
 
 EXE = str(Path(sys.executable).with_name("rehabarm"))
 TOKEN = "k3y-0f-the-op3rator-2024"
@@ -182,3 +187,63 @@ def test_a_token_of_every_printable_ascii_character_works_as_header_and_cookie(
         c.cookies.clear()
         c.cookies.set("rehabarm_token", quote(token[:-1], safe=""))
         assert c.get("/api/health").status_code == 401
+
+
+def _get(server: Served, url: str, headers: dict[str, str] | None = None) -> int:
+    conn = server.connection()
+    conn.request("GET", url, headers=headers or {})
+    status = conn.getresponse().status
+    conn.close()
+    return status
+
+
+@pytest.mark.slow
+def test_the_token_is_in_no_log_line(tmp_path: Path) -> None:
+    """uvicorn's access log prints each request line, its query included; its error log each
+    WebSocket's: the token (and a wrong guess at it) is redacted in both, the request kept."""
+    guess = "k3y-0f-the-op3rator-2025"  # a near miss is a secret too
+    with serve(tmp_path, "--token", TOKEN) as server:
+        assert _get(server, f"/?token={TOKEN}") == 303
+        assert _get(server, f"/?token={guess}") == 401
+        assert _get(server, f"/?lang=en&token={quote(TOKEN)}&x=1") == 303
+        assert _get(server, f"/api/health?token={TOKEN}") == 401  # only / takes it in the URL
+        assert _get(server, f"/api/health?t={TOKEN}") == 401  # the token under any name
+        assert _get(server, "/api/health", {"Authorization": f"Bearer {TOKEN}"}) == 200
+        with pytest.raises(websockets.exceptions.InvalidStatus) as denied:
+            websockets.sync.client.connect(f"ws://127.0.0.1:{server.port}{WS[-8:]}?token={TOKEN}")
+        assert denied.value.response.status_code == 401
+    output = server.stdout + server.stderr
+    assert TOKEN not in output
+    assert guess not in output
+    assert quote(TOKEN) not in output
+    access = server.stdout
+    assert access.count('"GET /?token=*** HTTP/1.1" 303') == 1
+    assert access.count('"GET /?token=*** HTTP/1.1" 401') == 1
+    assert '"GET /?lang=en&token=***&x=1 HTTP/1.1" 303' in access
+    assert '"GET /api/health?token=*** HTTP/1.1" 401' in access
+    assert '"GET /api/health?t=*** HTTP/1.1" 401' in access
+    assert '"GET /api/health HTTP/1.1" 200' in access
+    assert '"WebSocket /ws/live?token=***" 401' in server.stderr
+
+
+def test_the_log_filter_redacts_messages_arguments_and_tracebacks() -> None:
+    stream = io.StringIO()
+    handler = logging.StreamHandler(stream)
+    handler.addFilter(RedactToken(TOKEN))
+    log = logging.getLogger("rehabarm.test.redact")
+    log.addHandler(handler)
+    log.propagate = False
+    try:
+        log.warning('%s - "%s %s" %d', "127.0.0.1:5", "GET", f"/?token={TOKEN}", 303)
+        log.warning(f"the token {TOKEN} in the message itself")
+        try:
+            raise ValueError(f"/ws/live?token=abc&x={TOKEN}")
+        except ValueError:
+            log.exception("failed")
+    finally:
+        log.removeHandler(handler)
+    lines = stream.getvalue().splitlines()
+    assert lines[0] == '127.0.0.1:5 - "GET /?token=***" 303'
+    assert lines[1] == "the token *** in the message itself"
+    assert lines[-1] == "ValueError: /ws/live?token=***&x=***"
+    assert TOKEN not in stream.getvalue()

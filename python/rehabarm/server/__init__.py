@@ -66,9 +66,14 @@ def run(
     token: str | None = None,
 ) -> None:
     """Serve the dashboard until interrupted; InputError (before anything starts) for a
-    non-local `host` without a `token`, or a token that check_token refuses."""
+    non-local `host` without a `token`, or a token that check_token refuses. No log line shows
+    the token (rehabarm.server.logs)."""
     import uvicorn
+
+    from rehabarm.server.logs import log_config
 
     check_bind(host, token)
     app = create_app(db, device=device, protocols=protocols, token=token)
-    uvicorn.run(app, host=host, port=port, log_level="info", ws="websockets")
+    uvicorn.run(
+        app, host=host, port=port, log_level="info", log_config=log_config(token), ws="websockets"
+    )
