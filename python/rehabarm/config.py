@@ -13,14 +13,33 @@ import re
 import tomllib
 from collections.abc import Mapping
 from contextvars import ContextVar
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Self
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Strict, ValidationError
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    GetCoreSchemaHandler,
+    GetJsonSchemaHandler,
+    Strict,
+    ValidationError,
+)
+from pydantic.json_schema import JsonSchemaValue
+from pydantic_core import core_schema
 
 from rehabarm.errors import ConfigError
 
-__all__ = ["ConfigModel", "FieldCheckError", "Range", "Triple", "range_within", "within"]
+__all__ = [
+    "Bounds",
+    "ConfigModel",
+    "FieldCheckError",
+    "Range",
+    "Triple",
+    "range_within",
+    "within",
+]
 
 
 # Where the model being validated came from, and how deep in nested models validation is: the
@@ -97,8 +116,33 @@ def _fmt(x: float) -> str:
     return f"{x:g}"
 
 
-def within(lo: float, hi: float, unit: str) -> AfterValidator:
-    """Validator: a scalar must lie in ``[lo, hi]`` (in `unit`); the range is in every error.
+@dataclass(frozen=True)
+class Bounds:
+    """The metadata of :func:`within` and :func:`range_within`: their validator, and its bounds
+    written into the field's JSON schema (``minimum`` and ``maximum``; of each item of a pair)."""
+
+    validator: AfterValidator
+    lo: float
+    hi: float
+    pair: bool = False
+
+    def __get_pydantic_core_schema__(
+        self, source: Any, handler: GetCoreSchemaHandler
+    ) -> core_schema.CoreSchema:
+        return self.validator.__get_pydantic_core_schema__(source, handler)
+
+    def __get_pydantic_json_schema__(
+        self, schema: core_schema.CoreSchema, handler: GetJsonSchemaHandler
+    ) -> JsonSchemaValue:
+        out = handler(schema)
+        for target in out.get("prefixItems", []) if self.pair else [out]:
+            target.update(minimum=self.lo, maximum=self.hi)
+        return out
+
+
+def within(lo: float, hi: float, unit: str) -> Bounds:
+    """Validator: a scalar must lie in ``[lo, hi]`` (in `unit`); the range is in every error
+    and in the JSON schema.
 
     Use as ``height_mm: Annotated[float, within(1000, 2300, "mm")] = Field(...)``. ``None``
     (an optional field left unset) passes through.
@@ -111,11 +155,12 @@ def within(lo: float, hi: float, unit: str) -> AfterValidator:
             raise ValueError(f"expected {_fmt(lo)} <= value <= {_fmt(hi)} ({unit})")
         return x if isinstance(x, int) else float(x)  # an int field stays an int
 
-    return AfterValidator(check)
+    return Bounds(AfterValidator(check), lo, hi)
 
 
-def range_within(lo: float, hi: float, unit: str) -> AfterValidator:
-    """Validator: a ``[min, max]`` pair must satisfy ``lo <= min <= max <= hi`` (in `unit`)."""
+def range_within(lo: float, hi: float, unit: str) -> Bounds:
+    """Validator: a ``[min, max]`` pair must satisfy ``lo <= min <= max <= hi`` (in `unit`);
+    the JSON schema bounds each item (``min <= max`` is beyond what it can say)."""
 
     def check(pair: tuple[float, float]) -> tuple[float, float]:
         a, b = float(pair[0]), float(pair[1])
@@ -125,7 +170,7 @@ def range_within(lo: float, hi: float, unit: str) -> AfterValidator:
             raise ValueError(f"expected {_fmt(lo)} <= min <= max <= {_fmt(hi)} ({unit})")
         return (a, b)
 
-    return AfterValidator(check)
+    return Bounds(AfterValidator(check), lo, hi, pair=True)
 
 
 _StrictFloat = Annotated[float, Strict()]

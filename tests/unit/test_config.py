@@ -171,3 +171,20 @@ def test_constructing_in_code_raises_the_same_error() -> None:
         Subject(height_mm=3000)
     assert info.value.source == "Subject"
     assert info.value.field == "height_mm"
+
+
+def test_the_json_schema_states_every_bound_within_checks() -> None:
+    """Each bound is checked at load (ConfigError) and said in the JSON schema, so a client of
+    the dashboard's OpenAPI schema knows it; a [min, max] pair bounds both items."""
+    schema = Subject.model_json_schema()
+    fields = schema["properties"]
+    assert (fields["height_mm"]["minimum"], fields["height_mm"]["maximum"]) == (1000, 2300)
+    assert (fields["upper_arm_mm"]["minimum"], fields["upper_arm_mm"]["maximum"]) == (100, 600)
+    joints = schema["$defs"]["JointRanges"]["properties"]
+    wrist = joints["wrist_deviation_deg"]["prefixItems"]
+    assert [(i["minimum"], i["maximum"]) for i in wrist] == [(-60, 60), (-60, 60)]
+    for name, bound in (("height_mm", 999.9), ("height_mm", 2300.1)):
+        with pytest.raises(ConfigError, match="1000 <= value <= 2300"):
+            Subject(**{name: bound})
+    Subject(height_mm=1000)
+    Subject(height_mm=2300)
