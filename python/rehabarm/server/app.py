@@ -15,30 +15,41 @@ import zipfile
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from fastapi import FastAPI, HTTPException, Request, WebSocket, WebSocketDisconnect
 from fastapi import Path as PathParam
+from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse, RedirectResponse, Response
 from fastapi.staticfiles import StaticFiles
 from starlette.background import BackgroundTask
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from rehabarm import __version__
-from rehabarm.errors import CommandRefusedError, ConfigError, InputError, SessionError, StoreError
+from rehabarm.errors import (
+    CommandRefusedError,
+    ConfigError,
+    InputError,
+    SessionError,
+    StoreError,
+    WorkspaceError,
+)
 from rehabarm.protocol import ProtocolSource
 from rehabarm.server import messages as m
 from rehabarm.server.context import Context
 from rehabarm.server.live import Client, event_message, round_row
+from rehabarm.server.openapi import answers, describe, file_answer, methods
 from rehabarm.store.schema import MAX_ID
 
 __all__ = ["build_app"]
 
 STATIC = Path(__file__).parent / "static"
 _FILE_NAME = re.compile(r"^[A-Za-z0-9_-][A-Za-z0-9_.-]{0,127}$")
-_DEVICE = re.compile(r"^(sim|udp://[A-Za-z0-9.\-\[\]:]+:\d{1,5})$")
 COMMANDS = ("pause", "resume", "stop", "reset")
 ECHO_CHARS = 60  #: the longest part of a value that an error message echoes
+#: Why FastAPI read no JSON from a body (its 400 "There was an error parsing the body")
+_UNREADABLE = {UnicodeDecodeError: "expected UTF-8 text", RecursionError: "nested too deeply"}
 # lt, not le: FastAPI's schema writes bounds as floats, in which 2^63 - 1 is 2^63
 SubjectId = Annotated[int, PathParam(ge=1, lt=MAX_ID + 1, description="a subject's id")]
 SessionId = Annotated[int, PathParam(ge=1, lt=MAX_ID + 1, description="a session's id")]
@@ -56,9 +67,15 @@ def build_app(ctx: Context) -> FastAPI:
             await asyncio.to_thread(ctx.shutdown)
             await ctx.hub.stop()
 
-    app = FastAPI(title="rehabarm dashboard", version=__version__, lifespan=lifespan)
+    app = FastAPI(
+        title="rehabarm dashboard",
+        version=__version__,
+        lifespan=lifespan,
+        responses=answers(401, 403, 413),  # the guard and the body limit, before any route
+    )
     app.state.ctx = ctx
     _errors(app)
+    describe(app, ctx.protocols, COMMANDS)
     _subject_routes(app, ctx)
     _session_routes(app, ctx)
     _live_routes(app, ctx)
@@ -91,6 +108,16 @@ def build_app(ctx: Context) -> FastAPI:
 
 
 def _errors(app: FastAPI) -> None:
+    @app.exception_handler(StarletteHTTPException)
+    async def http(request: Request, exc: StarletteHTTPException) -> Response:
+        if exc.status_code == 400 and exc.__cause__ is not None:  # FastAPI read no JSON
+            why = _UNREADABLE.get(type(exc.__cause__), type(exc.__cause__).__name__)
+            return JSONResponse({"detail": f"the body is not valid JSON ({why})"}, 422)
+        response = await http_exception_handler(request, exc)
+        if exc.status_code == 405:  # Starlette names the methods of one route of the path
+            response.headers["allow"] = ", ".join(methods(app, request.scope["path"]))
+        return response
+
     @app.exception_handler(RequestValidationError)
     async def invalid(_: Request, exc: RequestValidationError) -> JSONResponse:
         return JSONResponse({"detail": validation_message(exc.errors())}, status_code=422)
@@ -98,6 +125,10 @@ def _errors(app: FastAPI) -> None:
     @app.exception_handler(ConfigError)
     async def config(_: Request, exc: ConfigError) -> JSONResponse:
         return JSONResponse({"detail": config_message(exc)}, status_code=422)
+
+    @app.exception_handler(WorkspaceError)
+    async def workspace(_: Request, exc: WorkspaceError) -> JSONResponse:
+        return JSONResponse({"detail": f"no workspace for this subject: {exc}"}, status_code=409)
 
     @app.exception_handler(StoreError)
     async def store(_: Request, exc: StoreError) -> JSONResponse:
@@ -155,11 +186,13 @@ def _not_found(exc: InputError) -> HTTPException:
 
 
 def _subject_routes(app: FastAPI, ctx: Context) -> None:
-    @app.get("/api/subjects", response_model=list[m.Subject])
+    @app.get("/api/subjects", response_model=list[m.Subject], responses=answers(503))
     def subjects() -> list[m.Subject]:
         return [ctx.subject_view(s) for s in ctx.store.subjects()]
 
-    @app.post("/api/subjects", response_model=m.Subject, status_code=201)
+    @app.post(
+        "/api/subjects", response_model=m.Subject, status_code=201, responses=answers(409, 422, 503)
+    )
     def create(body: m.SubjectIn) -> m.Subject:
         config = ctx.subject_config(body)
         try:
@@ -168,11 +201,17 @@ def _subject_routes(app: FastAPI, ctx: Context) -> None:
             raise HTTPException(409, str(exc)) from None
         return ctx.subject_view(ctx.store.subject(new_id))
 
-    @app.get("/api/subjects/{subject_id}", response_model=m.Subject)
+    @app.get(
+        "/api/subjects/{subject_id}", response_model=m.Subject, responses=answers(404, 422, 503)
+    )
     def subject(subject_id: SubjectId) -> m.Subject:
         return ctx.subject_view(ctx.stored_subject(subject_id))
 
-    @app.put("/api/subjects/{subject_id}", response_model=m.Subject)
+    @app.put(
+        "/api/subjects/{subject_id}",
+        response_model=m.Subject,
+        responses=answers(404, 409, 422, 503),
+    )
     def update(subject_id: SubjectId, body: m.SubjectIn) -> m.Subject:
         old = ctx.stored_subject(subject_id)
         config = ctx.subject_config(body, keep=old.config)
@@ -182,7 +221,11 @@ def _subject_routes(app: FastAPI, ctx: Context) -> None:
             raise HTTPException(409, str(exc)) from None
         return ctx.subject_view(ctx.store.subject(subject_id))
 
-    @app.get("/api/subjects/{subject_id}/workspace", response_model=m.WorkspaceOut)
+    @app.get(
+        "/api/subjects/{subject_id}/workspace",
+        response_model=m.WorkspaceOut,
+        responses=answers(404, 409, 422, 503),
+    )
     def workspace(subject_id: SubjectId) -> m.WorkspaceOut:
         stored = ctx.stored_subject(subject_id)
         spaces = ctx.workspaces(stored)
@@ -230,11 +273,14 @@ def _summary(info: Any) -> dict[str, Any]:
 
 
 def _session_routes(app: FastAPI, ctx: Context) -> None:
-    @app.post("/api/sessions", response_model=m.SessionStarted, status_code=202)
+    @app.post(
+        "/api/sessions",
+        response_model=m.SessionStarted,
+        status_code=202,
+        responses=answers(404, 409, 422, 503),
+    )
     def start(body: m.SessionStart) -> m.SessionStarted:
         device = body.device or ctx.device
-        if not _DEVICE.fullmatch(device):
-            raise HTTPException(422, f"device = {device!r}: expected sim or udp://HOST:PORT")
         source = ctx.protocols.get(body.protocol)
         if source is None:
             known = ", ".join(ctx.protocols)
@@ -250,7 +296,7 @@ def _session_routes(app: FastAPI, ctx: Context) -> None:
             raise HTTPException(422, str(exc)) from None
         return m.SessionStarted(session_id=session_id)
 
-    @app.get("/api/sessions", response_model=list[m.SessionSummary])
+    @app.get("/api/sessions", response_model=list[m.SessionSummary], responses=answers(503))
     def sessions() -> list[m.SessionSummary]:
         return [m.SessionSummary(**_summary(i)) for i in ctx.store.sessions()]
 
@@ -268,17 +314,25 @@ def _session_routes(app: FastAPI, ctx: Context) -> None:
             status=ctx.manager.status,  # type: ignore[arg-type]
         )
 
-    @app.post("/api/sessions/current/{command}", response_model=m.CommandResult)
+    @app.post(
+        "/api/sessions/current/{command}",
+        response_model=m.CommandResult,
+        responses=answers(404, 409, 422),
+    )
     def command(command: str) -> m.CommandResult:
         if command not in COMMANDS:
             raise HTTPException(404, f"command {command!r}: expected one of {', '.join(COMMANDS)}")
         return _command(ctx, command)
 
-    @app.post("/api/estop", response_model=m.CommandResult)
+    @app.post("/api/estop", response_model=m.CommandResult, responses=answers(409))
     def estop() -> m.CommandResult:
         return _command(ctx, "estop")
 
-    @app.get("/api/sessions/{session_id}", response_model=m.SessionDetail)
+    @app.get(
+        "/api/sessions/{session_id}",
+        response_model=m.SessionDetail,
+        responses=answers(404, 422, 503),
+    )
     def session(session_id: SessionId) -> m.SessionDetail:
         info = ctx.session_info(session_id)
         rounds = [m.RoundRow(**round_row(r)) for r in ctx.store.rounds(session_id)]
@@ -288,12 +342,21 @@ def _session_routes(app: FastAPI, ctx: Context) -> None:
         ]
         return m.SessionDetail(**{**_summary(info), "rounds": rounds, "events": events})
 
-    @app.get("/api/sessions/{session_id}/report", include_in_schema=False)
+    @app.get(
+        "/api/sessions/{session_id}/report",
+        response_class=RedirectResponse,
+        status_code=307,
+        responses=answers(404, 409, 422, 503),
+    )
     def report(session_id: SessionId) -> RedirectResponse:
         ctx.session_info(session_id)
         return RedirectResponse(f"/api/sessions/{session_id}/report/index.html", 307)
 
-    @app.get("/api/sessions/{session_id}/report/{name}", include_in_schema=False)
+    @app.get(
+        "/api/sessions/{session_id}/report/{name}",
+        response_class=FileResponse,
+        responses={**file_answer("text/html", "image/png"), **answers(404, 409, 422, 503)},
+    )
     def report_file(session_id: SessionId, name: str) -> FileResponse:
         if not _FILE_NAME.fullmatch(name):
             raise HTTPException(404, f"no report file {name!r}")
@@ -303,10 +366,14 @@ def _session_routes(app: FastAPI, ctx: Context) -> None:
             raise HTTPException(404, f"the report of session {session_id} has no file {name!r}")
         return FileResponse(path)
 
-    @app.get("/api/sessions/{session_id}/export", include_in_schema=False)
-    def export(session_id: SessionId, format: str = "parquet") -> FileResponse:
-        if format not in ("parquet", "csv"):
-            raise HTTPException(422, f"format = {format!r}: expected parquet or csv")
+    @app.get(
+        "/api/sessions/{session_id}/export",
+        response_class=FileResponse,
+        responses={**file_answer("application/zip"), **answers(404, 422, 503)},
+    )
+    def export(
+        session_id: SessionId, format: Literal["parquet", "csv"] = "parquet"
+    ) -> FileResponse:
         ctx.session_info(session_id)
         tmp = Path(tempfile.mkdtemp(prefix="rehabarm-export-"))
         files = ctx.store.export(session_id, tmp / f"session-{session_id}", format)
@@ -336,7 +403,7 @@ def _command(ctx: Context, name: str) -> m.CommandResult:
 
 
 def _live_routes(app: FastAPI, ctx: Context) -> None:
-    @app.get("/api/live/latest", response_model=m.Frame)
+    @app.get("/api/live/latest", response_model=m.Frame, responses=answers(204))
     def latest() -> Any:
         frame = ctx.hub.frame() if ctx.manager.running else None
         if frame is None:

@@ -14,21 +14,33 @@ that is not a number (NaN, a round without a measurement) is ``null``.
 from __future__ import annotations
 
 import json
+import re
 import sys
 import types
 import typing
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    WithJsonSchema,
+)
 
 from rehabarm.config import within
+from rehabarm.control import parse_device
+from rehabarm.errors import InputError
 from rehabarm.store.schema import MAX_ID
+from rehabarm.subject import JointRanges
 
 __all__ = [
     "MESSAGES",
     "PAYLOADS",
     "CommandResult",
     "CurrentSession",
+    "Error",
     "EventMsg",
     "EventOut",
     "Frame",
@@ -59,6 +71,26 @@ State = Literal["idle", "ready", "running", "paused", "fault"]
 #: The supervisor's states by the code of the ``state`` column of the samples (records.py).
 STATE_NAMES: tuple[State, ...] = ("idle", "ready", "running", "paused", "fault")
 Point = list[float]  #: [x, y] in the device frame [mm]
+#: A device as the dashboard takes it: sim, or udp:// with a host name or an IPv4 address and a
+#: port of 1-65535 (what rehabarm.control.parse_device reads).
+DEVICE_PATTERN = (
+    r"^(sim|udp://[A-Za-z0-9]([A-Za-z0-9.-]{0,251}[A-Za-z0-9])?:"
+    r"([1-9][0-9]{0,3}|[1-5][0-9]{4}|6[0-4][0-9]{3}|65[0-4][0-9]{2}|655[0-2][0-9]|6553[0-5]))$"
+)
+
+
+def _device(device: str | None) -> str | None:
+    """A device of DEVICE_PATTERN that parse_device reads (a ValueError, so a 422, for any
+    other: the schema's pattern and this check accept the same)."""
+    if device is None:
+        return None
+    try:
+        if not re.fullmatch(DEVICE_PATTERN, device):
+            raise InputError(device)
+        parse_device(device)
+    except (InputError, ValueError):
+        raise ValueError("expected sim or udp://HOST:PORT with a port of 1-65535") from None
+    return device
 
 
 class _In(BaseModel):
@@ -76,6 +108,13 @@ class _Out(BaseModel):
 # -- REST payloads -------------------------------------------------------------------------
 
 
+class Error(_Out):
+    """Every error answer: one line naming the field (if any), what came and what was
+    expected."""
+
+    detail: str
+
+
 class Health(_Out):
     version: str
     device: str  #: the server's default device
@@ -83,8 +122,29 @@ class Health(_Out):
     session_running: bool
 
 
+def _rom_schema() -> dict[str, Any]:
+    """The JSON schema of SubjectIn.rom: per side, some of JointRanges' joints, each a
+    [min, max] within that joint's bounds (its validation is Subject's, when the subject is
+    checked)."""
+    joints = {
+        name: {k: v for k, v in field.items() if k not in ("default", "title")}
+        for name, field in JointRanges.model_json_schema()["properties"].items()
+    }
+    side = {"type": "object", "properties": joints, "additionalProperties": False}
+    sides = {"type": "object", "properties": {"left": side, "right": side}}
+    return {"anyOf": [{**sides, "additionalProperties": False}, {"type": "null"}]}
+
+
 class SubjectIn(_In):
     """A subject as the therapist enters it (pseudonym only: never a name)."""
+
+    # fm_ue below 66 needs an affected side (Context.subject_config checks it)
+    model_config = ConfigDict(
+        json_schema_extra={
+            "if": {"properties": {"affected_side": {"const": "none"}}},
+            "then": {"properties": {"fm_ue": {"const": 66}}},
+        }
+    )
 
     pseudonym: str = Field(
         pattern=r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$",
@@ -96,7 +156,9 @@ class SubjectIn(_In):
     fm_ue: Annotated[float, within(0, 66, "Fugl-Meyer UE points")] = 66.0
     #: per side ("left"/"right") joint ranges [deg] as rehabarm.subject.JointRanges takes them,
     #: e.g. {"left": {"elbow_flexion_deg": [0, 120]}}; a side or joint left out keeps the norm
-    rom: dict[SideName, dict[str, list[float]]] | None = None
+    rom: Annotated[dict[SideName, dict[str, list[float]]] | None, WithJsonSchema(_rom_schema())] = (
+        None
+    )
 
 
 class Subject(_Out):
@@ -133,11 +195,26 @@ class ProtocolInfo(_Out):
     phases: list[PhaseInfo]
 
 
+def _whole(value: Any) -> Any:
+    """A float with no fraction as an int: JSON's (and its schema's) 7.0 is the integer 7."""
+    if isinstance(value, float) and value.is_integer():
+        return int(value)
+    return value
+
+
 class SessionStart(_In):
     # lt, not le: FastAPI's schema writes bounds as floats, in which 2^63 - 1 is 2^63
-    subject_id: int = Field(ge=1, lt=MAX_ID + 1, description="a subject's id")
-    protocol: str = Field(min_length=1, description="a name from GET /api/protocols")
-    device: str | None = Field(None, description="sim or udp://HOST:PORT (default: --device)")
+    subject_id: Annotated[int, BeforeValidator(_whole)] = Field(
+        ge=1, lt=MAX_ID + 1, description="a subject's id"
+    )
+    protocol: str = Field(
+        pattern=r"^[a-z0-9_-]{1,64}$", description="a name from GET /api/protocols"
+    )
+    device: Annotated[str | None, AfterValidator(_device)] = Field(
+        None,
+        json_schema_extra={"pattern": DEVICE_PATTERN},
+        description="sim or udp://HOST:PORT (default: the server's --device)",
+    )
 
 
 class SessionStarted(_Out):
@@ -302,6 +379,7 @@ MESSAGES: dict[str, type[BaseModel]] = {
 PAYLOADS: dict[str, type[BaseModel]] = {
     m.__name__: m
     for m in (
+        Error,
         Health,
         SubjectIn,
         Subject,

@@ -146,6 +146,11 @@ const REHABARM_MESSAGES = {
 };
 
 const REHABARM_PAYLOADS = {
+  "Error": {
+    "fields": [
+      "detail"
+    ]
+  },
   "Health": {
     "fields": [
       "version",
