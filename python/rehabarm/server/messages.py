@@ -135,6 +135,9 @@ def _rom_schema() -> dict[str, Any]:
     return {"anyOf": [{**sides, "additionalProperties": False}, {"type": "null"}]}
 
 
+Rom = Annotated[dict[SideName, dict[str, list[float]]] | None, WithJsonSchema(_rom_schema())]
+
+
 class SubjectIn(_In):
     """A subject as the therapist enters it (pseudonym only: never a name)."""
 
@@ -156,9 +159,7 @@ class SubjectIn(_In):
     fm_ue: Annotated[float, within(0, 66, "Fugl-Meyer UE points")] = 66.0
     #: per side ("left"/"right") joint ranges [deg] as rehabarm.subject.JointRanges takes them,
     #: e.g. {"left": {"elbow_flexion_deg": [0, 120]}}; a side or joint left out keeps the norm
-    rom: Annotated[dict[SideName, dict[str, list[float]]] | None, WithJsonSchema(_rom_schema())] = (
-        None
-    )
+    rom: Rom = None
 
 
 class Subject(_Out):
