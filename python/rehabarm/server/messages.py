@@ -14,26 +14,16 @@ that is not a number (NaN, a round without a measurement) is ``null``.
 from __future__ import annotations
 
 import json
-import re
 import sys
 import types
 import typing
 from typing import Annotated, Any, Literal
 
-from pydantic import (
-    AfterValidator,
-    BaseModel,
-    BeforeValidator,
-    ConfigDict,
-    Field,
-    WithJsonSchema,
-)
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field
 
 from rehabarm.config import within
-from rehabarm.control import parse_device
-from rehabarm.errors import InputError
+from rehabarm.server.fields import DEVICE_PATTERN, Rom, check_device, whole_number
 from rehabarm.store.schema import MAX_ID
-from rehabarm.subject import JointRanges
 
 __all__ = [
     "MESSAGES",
@@ -71,26 +61,6 @@ State = Literal["idle", "ready", "running", "paused", "fault"]
 #: The supervisor's states by the code of the ``state`` column of the samples (records.py).
 STATE_NAMES: tuple[State, ...] = ("idle", "ready", "running", "paused", "fault")
 Point = list[float]  #: [x, y] in the device frame [mm]
-#: A device as the dashboard takes it: sim, or udp:// with a host name or an IPv4 address and a
-#: port of 1-65535 (what rehabarm.control.parse_device reads).
-DEVICE_PATTERN = (
-    r"^(sim|udp://[A-Za-z0-9]([A-Za-z0-9.-]{0,251}[A-Za-z0-9])?:"
-    r"([1-9][0-9]{0,3}|[1-5][0-9]{4}|6[0-4][0-9]{3}|65[0-4][0-9]{2}|655[0-2][0-9]|6553[0-5]))$"
-)
-
-
-def _device(device: str | None) -> str | None:
-    """A device of DEVICE_PATTERN that parse_device reads (a ValueError, so a 422, for any
-    other: the schema's pattern and this check accept the same)."""
-    if device is None:
-        return None
-    try:
-        if not re.fullmatch(DEVICE_PATTERN, device):
-            raise InputError(device)
-        parse_device(device)
-    except (InputError, ValueError):
-        raise ValueError("expected sim or udp://HOST:PORT with a port of 1-65535") from None
-    return device
 
 
 class _In(BaseModel):
@@ -120,22 +90,6 @@ class Health(_Out):
     device: str  #: the server's default device
     db: str  #: the database URL (password masked)
     session_running: bool
-
-
-def _rom_schema() -> dict[str, Any]:
-    """The JSON schema of SubjectIn.rom: per side, some of JointRanges' joints, each a
-    [min, max] within that joint's bounds (its validation is Subject's, when the subject is
-    checked)."""
-    joints = {
-        name: {k: v for k, v in field.items() if k not in ("default", "title")}
-        for name, field in JointRanges.model_json_schema()["properties"].items()
-    }
-    side = {"type": "object", "properties": joints, "additionalProperties": False}
-    sides = {"type": "object", "properties": {"left": side, "right": side}}
-    return {"anyOf": [{**sides, "additionalProperties": False}, {"type": "null"}]}
-
-
-Rom = Annotated[dict[SideName, dict[str, list[float]]] | None, WithJsonSchema(_rom_schema())]
 
 
 class SubjectIn(_In):
@@ -196,22 +150,15 @@ class ProtocolInfo(_Out):
     phases: list[PhaseInfo]
 
 
-def _whole(value: Any) -> Any:
-    """A float with no fraction as an int: JSON's (and its schema's) 7.0 is the integer 7."""
-    if isinstance(value, float) and value.is_integer():
-        return int(value)
-    return value
-
-
 class SessionStart(_In):
     # lt, not le: FastAPI's schema writes bounds as floats, in which 2^63 - 1 is 2^63
-    subject_id: Annotated[int, BeforeValidator(_whole)] = Field(
+    subject_id: Annotated[int, BeforeValidator(whole_number)] = Field(
         ge=1, lt=MAX_ID + 1, description="a subject's id"
     )
     protocol: str = Field(
         pattern=r"^[a-z0-9_-]{1,64}$", description="a name from GET /api/protocols"
     )
-    device: Annotated[str | None, AfterValidator(_device)] = Field(
+    device: Annotated[str | None, AfterValidator(check_device)] = Field(
         None,
         json_schema_extra={"pattern": DEVICE_PATTERN},
         description="sim or udp://HOST:PORT (default: the server's --device)",
