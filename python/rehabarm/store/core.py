@@ -199,9 +199,7 @@ class Store:
         pid = os.getpid()
         with self._errors("starting a session"), self._write() as conn:
             for table, value in ((subjects, subject_id), (setups, setup_id)):
-                key = rows.row_id(value, self.url, table.name[:-1], conn.dialect.name)
-                if conn.execute(sa.select(table.c.id).where(table.c.id == key)).first() is None:
-                    raise InputError(f"{self.url}: no {table.name[:-1]} with id {key}")
+                rows.require_row(conn, table, value, self.url)
             return conn.execute(
                 sa.insert(sessions).returning(sessions.c.id),
                 {

@@ -58,6 +58,16 @@ def row_id(value: Any, url: str, what: str, dialect: str) -> int:
     return key
 
 
+def require_row(conn: sa.Connection, table: sa.Table, value: Any, url: str) -> int:
+    """The id `value` of a row of `table` (``subjects``: a subject); InputError if there is
+    none."""
+    what = table.name[:-1]
+    key = row_id(value, url, what, conn.dialect.name)
+    if conn.execute(sa.select(table.c.id).where(table.c.id == key)).first() is None:
+        raise InputError(f"{url}: no {what} with id {key}")
+    return key
+
+
 def check_dict(value: Any, what: str) -> None:
     if not isinstance(value, dict):
         raise InputError(f"{what}: expected a dict, got {type(value).__name__}")
