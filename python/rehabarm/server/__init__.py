@@ -11,7 +11,7 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from rehabarm.server.security import check_bind
+from rehabarm.server.security import check_bind, check_token
 
 if TYPE_CHECKING:
     from fastapi import FastAPI
@@ -37,18 +37,21 @@ def create_app(
     db : the session database URL or path (rehabarm.store.open_store)
     device : "sim" or "udp://HOST:PORT", the default device of new sessions
     protocols : a directory whose ``*.toml`` are offered beside the builtin protocols
-    token : the access token every request must carry (rehabarm.server.security); None: none
+    token : the access token every request must carry (rehabarm.server.security); None: none;
+        InputError (before the database is opened) unless printable ASCII without spaces
     workspace_samples : joint configurations per side for a subject's workspace
     """
     from rehabarm.server.app import build_app
     from rehabarm.server.context import Context, load_protocols
-    from rehabarm.server.security import Guard
+    from rehabarm.server.security import BodyLimit, Guard
     from rehabarm.store import open_store
 
+    check_token(token)
     sources = load_protocols(None if protocols is None else Path(protocols))
     store = open_store(db)
     ctx = Context(store, str(db), device, sources, setup, workspace_samples)
     app = build_app(ctx)
+    app.add_middleware(BodyLimit)  # inside the guard: a refused request's body is never read
     app.add_middleware(Guard, token=token)
     return app
 
@@ -64,9 +67,14 @@ def run(
     setup: Setup | None = None,
 ) -> None:
     """Serve the dashboard until interrupted; InputError (before anything starts) for a
-    non-local `host` without a `token`. `setup` is the bench (its limits cap every protocol)."""
+    non-local `host` without a `token`, or a token that check_token refuses. No log line shows
+    the token (rehabarm.server.logs). `setup` is the bench (its limits cap every protocol)."""
     import uvicorn
+
+    from rehabarm.server.logs import log_config
 
     check_bind(host, token)
     app = create_app(db, device=device, protocols=protocols, token=token, setup=setup)
-    uvicorn.run(app, host=host, port=port, log_level="info", ws="websockets")
+    uvicorn.run(
+        app, host=host, port=port, log_level="info", log_config=log_config(token), ws="websockets"
+    )

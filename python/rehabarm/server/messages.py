@@ -19,15 +19,18 @@ import types
 import typing
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field
 
 from rehabarm.config import within
+from rehabarm.server.fields import DEVICE_PATTERN, Rom, check_device, whole_number
+from rehabarm.store.schema import MAX_ID
 
 __all__ = [
     "MESSAGES",
     "PAYLOADS",
     "CommandResult",
     "CurrentSession",
+    "Error",
     "EventMsg",
     "EventOut",
     "Frame",
@@ -75,6 +78,13 @@ class _Out(BaseModel):
 # -- REST payloads -------------------------------------------------------------------------
 
 
+class Error(_Out):
+    """Every error answer: one line naming the field (if any), what came and what was
+    expected."""
+
+    detail: str
+
+
 class Health(_Out):
     version: str
     device: str  #: the server's default device
@@ -84,6 +94,14 @@ class Health(_Out):
 
 class SubjectIn(_In):
     """A subject as the therapist enters it (pseudonym only: never a name)."""
+
+    # fm_ue below 66 needs an affected side (Context.subject_config checks it)
+    model_config = ConfigDict(
+        json_schema_extra={
+            "if": {"properties": {"affected_side": {"const": "none"}}},
+            "then": {"properties": {"fm_ue": {"const": 66}}},
+        }
+    )
 
     pseudonym: str = Field(
         pattern=r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$",
@@ -95,7 +113,7 @@ class SubjectIn(_In):
     fm_ue: Annotated[float, within(0, 66, "Fugl-Meyer UE points")] = 66.0
     #: per side ("left"/"right") joint ranges [deg] as rehabarm.subject.JointRanges takes them,
     #: e.g. {"left": {"elbow_flexion_deg": [0, 120]}}; a side or joint left out keeps the norm
-    rom: dict[SideName, dict[str, list[float]]] | None = None
+    rom: Rom = None
 
 
 class Subject(_Out):
@@ -133,9 +151,18 @@ class ProtocolInfo(_Out):
 
 
 class SessionStart(_In):
-    subject_id: int
-    protocol: str = Field(min_length=1, description="a name from GET /api/protocols")
-    device: str | None = Field(None, description="sim or udp://HOST:PORT (default: --device)")
+    # lt, not le: FastAPI's schema writes bounds as floats, in which 2^63 - 1 is 2^63
+    subject_id: Annotated[int, BeforeValidator(whole_number)] = Field(
+        ge=1, lt=MAX_ID + 1, description="a subject's id"
+    )
+    protocol: str = Field(
+        pattern=r"^[a-z0-9_-]{1,64}$", description="a name from GET /api/protocols"
+    )
+    device: Annotated[str | None, AfterValidator(check_device)] = Field(
+        None,
+        json_schema_extra={"pattern": DEVICE_PATTERN},
+        description="sim or udp://HOST:PORT (default: the server's --device)",
+    )
 
 
 class SessionStarted(_Out):
@@ -300,6 +327,7 @@ MESSAGES: dict[str, type[BaseModel]] = {
 PAYLOADS: dict[str, type[BaseModel]] = {
     m.__name__: m
     for m in (
+        Error,
         Health,
         SubjectIn,
         Subject,
