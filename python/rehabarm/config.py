@@ -128,6 +128,7 @@ class Bounds:
     lo: float
     hi: float
     pair: bool = False
+    unit: str = ""  #: the unit the bounds are in (messages name it)
 
     def __get_pydantic_core_schema__(
         self, source: Any, handler: GetCoreSchemaHandler
@@ -158,7 +159,7 @@ def within(lo: float, hi: float, unit: str) -> Bounds:
             raise ValueError(f"expected {_fmt(lo)} <= value <= {_fmt(hi)} ({unit})")
         return x if isinstance(x, int) else float(x)  # an int field stays an int
 
-    return Bounds(AfterValidator(check), lo, hi)
+    return Bounds(AfterValidator(check), lo, hi, unit=unit)
 
 
 def range_within(lo: float, hi: float, unit: str) -> Bounds:
@@ -173,7 +174,7 @@ def range_within(lo: float, hi: float, unit: str) -> Bounds:
             raise ValueError(f"expected {_fmt(lo)} <= min <= max <= {_fmt(hi)} ({unit})")
         return (a, b)
 
-    return Bounds(AfterValidator(check), lo, hi, pair=True)
+    return Bounds(AfterValidator(check), lo, hi, pair=True, unit=unit)
 
 
 def optional_fields(model: type[ConfigModel], name: str, doc: str) -> type[ConfigModel]:

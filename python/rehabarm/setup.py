@@ -22,7 +22,7 @@ from typing import Annotated
 import numpy as np
 from pydantic import Field, model_validator
 
-from rehabarm.config import ConfigModel, FieldCheckError, Range, range_within, within
+from rehabarm.config import Bounds, ConfigModel, FieldCheckError, Range, range_within, within
 from rehabarm.errors import ConfigError
 from rehabarm.subject import Side, Subject, check_side
 
@@ -123,7 +123,8 @@ class BenchLimits(ConfigModel):
         for name, value in given.items():
             cap = getattr(self, name)
             if value > cap:
-                unit = next((u for suffix, u in _UNITS if name.endswith(suffix)), "")
+                meta = BenchLimits.model_fields[name].metadata
+                unit = next((m.unit for m in meta if isinstance(m, Bounds)), "")
                 raise ConfigError(
                     source,
                     f"{prefix}{name}",
@@ -135,11 +136,6 @@ class BenchLimits(ConfigModel):
             return BenchLimits.from_mapping({**self.model_dump(), **given}, source)
         except ConfigError as exc:  # an order broken by the values given (max_force_n ...)
             raise ConfigError(source, f"{prefix}{exc.field}", exc.value, exc.expected) from None
-
-
-#: A limit's unit by the end of its name (the first that matches).
-_UNITS = (("_mm_s", "mm/s"), ("_ms", "ms"), ("_mm", "mm"), ("_ppm", "ppm"), ("_n", "N"),
-          ("_k", "(m/s)/N"))  # fmt: skip
 
 
 class HandleTravel(ConfigModel):

@@ -23,7 +23,17 @@ from rehabarm.setup import Setup
 from rehabarm.store import open_store
 from rehabarm.subject import Subject
 from rehabarm.workspace import build_workspaces
-from serverkit import CSRF, SAMPLES, add_subject, client, start, wait_ended, wait_until
+from serverkit import (
+    CSRF,
+    SAMPLES,
+    TINY,
+    add_subject,
+    client,
+    protocols_dir,
+    start,
+    wait_ended,
+    wait_until,
+)
 
 
 def test_health_and_protocols(tmp_path: Path) -> None:
@@ -186,6 +196,30 @@ def test_workspace_is_the_builders_and_cached(tmp_path: Path) -> None:
         "left": [[-400.0, 200.0], [-230.0, 50.0]],
         "right": [[400.0, 200.0], [230.0, 50.0]],
     }
+
+
+def test_a_protocol_looser_than_the_robot_is_refused_before_anything_is_stored(
+    tmp_path: Path,
+) -> None:
+    """The robot's limits are the bench's (the server's setup): a protocol that asks for more,
+    and every protocol on a robot that allows less, is refused (422) naming the limit."""
+    folder = protocols_dir(tmp_path)
+    loose = TINY.replace('"tiny"', '"loose"').replace(
+        "[[phases]]", "[limits]\nmax_force_n = 499.0\n[[phases]]"
+    )
+    (folder / "loose.toml").write_text(loose, encoding="utf-8")
+    slow = Setup.from_mapping({"limits": {"max_k": 0.05}})
+    with client(tmp_path, protocols=folder, setup=slow) as c:
+        made = add_subject(c)
+        for name, words in [
+            ("loose", "limits.max_force_n = 499.0: at most the robot's cap, 80 N"),
+            ("tiny", "phases.0.k = 0.08: at most the robot's largest admittance, limits.max_k"),
+        ]:
+            r = c.post("/api/sessions", json={"subject_id": made["id"], "protocol": name},
+                       headers=CSRF)  # fmt: skip
+            assert r.status_code == 422, r.text
+            assert words in r.json()["detail"]
+        assert c.get("/api/sessions").json() == []
 
 
 def test_bad_session_starts(tmp_path: Path) -> None:
