@@ -21,17 +21,16 @@ use rehabarm_sim::{
     serve, ClockFault, EmulatorClock, EmulatorConfig, SimDevice, SubjectParams, VirtualSubject,
 };
 
+/// The simulated robot's travel in these tests [m].
+const TRAVEL: [[[f64; 2]; 3]; 2] = [
+    [[-0.8, -0.02], [-0.4, 0.4], [-0.1, 0.1]],
+    [[0.02, 0.8], [-0.4, 0.4], [-0.1, 0.1]],
+];
+
 #[test]
 fn a_session_over_loopback_with_packet_loss_then_a_lost_link() {
-    let travel = [
-        [[-0.8, -0.02], [-0.4, 0.4], [-0.1, 0.1]],
-        [[0.02, 0.8], [-0.4, 0.4], [-0.1, 0.1]],
-    ];
-    let subjects = [
-        VirtualSubject::new(SubjectParams::healthy(), 1),
-        VirtualSubject::new(SubjectParams::healthy(), 2),
-    ];
-    let sim = SimDevice::new(subjects, [[-0.4, 0.1, 0.0], [0.4, 0.1, 0.0]], travel, 0.002).unwrap();
+    let travel = TRAVEL;
+    let sim = resting_robot();
     let emulator_socket = UdpSocket::bind("127.0.0.1:0").unwrap();
     let robot_addr = emulator_socket.local_addr().unwrap();
     let stop = Arc::new(AtomicBool::new(false));
@@ -121,17 +120,14 @@ fn a_session_over_loopback_with_packet_loss_then_a_lost_link() {
     );
 }
 
-/// A simulated robot at rest, for the emulator tests below.
+/// The simulated robot with its virtual subjects (at rest unless given tasks), its handles
+/// at (-/+0.4, 0.1) m.
 fn resting_robot() -> SimDevice {
-    let travel = [
-        [[-0.8, -0.02], [-0.4, 0.4], [-0.1, 0.1]],
-        [[0.02, 0.8], [-0.4, 0.4], [-0.1, 0.1]],
-    ];
     let subjects = [
         VirtualSubject::new(SubjectParams::healthy(), 1),
         VirtualSubject::new(SubjectParams::healthy(), 2),
     ];
-    SimDevice::new(subjects, [[-0.4, 0.1, 0.0], [0.4, 0.1, 0.0]], travel, 0.002).unwrap()
+    SimDevice::new(subjects, [[-0.4, 0.1, 0.0], [0.4, 0.1, 0.0]], TRAVEL, 0.002).unwrap()
 }
 
 /// A command frame with the given velocity of the left handle along x.
