@@ -306,8 +306,8 @@ class SessionRunner:
         self._writer = self.store.sample_writer(session_id) if self.store is not None else None
         self._kept = []
         self.loop = loop
-        self.operator.attach(loop)  # an e-stop latched while preparing reaches it now
         try:
+            self.operator.attach(loop)  # an e-stop latched while preparing reaches it now
             self._start(loop, result)
             for planned in self.rounds:
                 if self.operator.stopped:
