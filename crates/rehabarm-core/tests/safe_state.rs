@@ -81,7 +81,10 @@ impl Hazard {
     fn expected(&self, cause: &FaultCause) -> bool {
         use FaultCause as F;
         match (*self, *cause) {
-            (Hazard::NonFinite { handle, .. }, F::NonFiniteSensor { handle: h }) => h == handle,
+            // a non-finite time is reported with the left handle ("or the sample's time")
+            (Hazard::NonFinite { handle, field, .. }, F::NonFiniteSensor { handle: h }) => {
+                h == if field == 9 { 0 } else { handle }
+            }
             (Hazard::SensorRange { handle, .. }, F::SensorOutOfRange { handle: h, .. })
             | (Hazard::Force { handle, .. }, F::ForceLimit { handle: h, .. })
             | (Hazard::Speed { handle, .. }, F::SpeedLimit { handle: h, .. })
@@ -258,9 +261,11 @@ impl Device for Scripted {
 /// onset at `onset_s`): from the onset on, or (the watchdogs and the growing clock errors)
 /// once its measure is past the limit. The software e-stop is there from the tick after the
 /// command (the loop applies commands between ticks).
-fn present(hazard: Hazard, l: &SafetyLimits, onset_s: f64, t_s: f64) -> bool {
+/// `last_s` is the tick before the onset (its time as the loop computes it): the last
+/// sample, and the last heartbeat, before the silence.
+fn present(hazard: Hazard, l: &SafetyLimits, onset_s: f64, last_s: f64, t_s: f64) -> bool {
     let since = t_s - onset_s;
-    let last = onset_s - DT; // the last sample, and the last heartbeat, before the onset
+    let last = last_s;
     since > -1e-9
         && match hazard {
             Hazard::LinkLost => t_s - last > l.device_timeout_s,
@@ -295,7 +300,7 @@ fn run(hazard: Hazard, warmup: usize) -> (u64, u64) {
         if !(matches!(hazard, Hazard::SessionSilent) && t >= onset_s - 1e-9) {
             c.supervisor().heartbeat(t);
         }
-        if present_s.is_nan() && present(hazard, &l, onset_s, t) {
+        if present_s.is_nan() && present(hazard, &l, onset_s, warmup as f64 * DT, t) {
             present_s = t;
         }
         let (row, fault) = c.tick(&mut device, t);
