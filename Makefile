@@ -51,6 +51,7 @@ lint: $(STAMPS)/deps
 	$(VENV)/bin/ruff check python tests bench tools
 	$(VENV)/bin/ruff format --check python tests bench tools
 	cargo fmt --all --check
+	rustfmt --edition 2021 --check fuzz/src/bin/*.rs
 	cargo clippy --workspace --all-targets --quiet -- -D warnings
 
 test: lint install

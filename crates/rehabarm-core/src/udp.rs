@@ -4,7 +4,8 @@
 //! Every frame is little-endian: a header (magic `RHBM`, version, kind, sequence number, time),
 //! a body, and a CRC-32 (IEEE) of everything before it. Samples go from the robot to
 //! rehabarm, commands the other way, one datagram each. The decoder checks size, magic,
-//! version, kind and checksum before it reads a field, and never panics (property-tested).
+//! version, kind, checksum and the reserved bits before it reads a field, and never panics
+//! (property-tested, fuzzed).
 
 use std::net::{SocketAddr, UdpSocket};
 
@@ -39,6 +40,9 @@ pub enum FrameError {
     Kind,
     /// The checksum does not match.
     Checksum,
+    /// A flag bit other than bit 0 is set, or a reserved byte is not zero (not a version-1
+    /// frame: nothing of it is used).
+    Reserved,
 }
 
 struct Writer<'a> {
@@ -89,7 +93,7 @@ fn seal(buf: &mut [u8], len: usize) {
     buf[len - 4..len].copy_from_slice(&crc.to_le_bytes());
 }
 
-fn open(frame: &[u8], len: usize, kind: u16) -> Result<(u32, f64, Reader<'_>), FrameError> {
+fn open(frame: &[u8], len: usize, kind: u16) -> Result<(u32, f64, bool, Reader<'_>), FrameError> {
     if frame.len() != len {
         return Err(FrameError::Length);
     }
@@ -114,7 +118,11 @@ fn open(frame: &[u8], len: usize, kind: u16) -> Result<(u32, f64, Reader<'_>), F
     }
     let seq = u32::from_le_bytes(r.take());
     let time = r.f64();
-    Ok((seq, time, r))
+    let flags: [u8; 4] = r.take();
+    if flags[0] & !1 != 0 || flags[1..] != [0, 0, 0] {
+        return Err(FrameError::Reserved);
+    }
+    Ok((seq, time, flags[0] == 1, r))
 }
 
 /// Encode a sample into `buf` (at least [`SAMPLE_LEN`] bytes); returns the frame's length.
@@ -137,8 +145,7 @@ pub fn encode_sample(sample: &DeviceSample, seq: u32, buf: &mut [u8; SAMPLE_LEN]
 ///
 /// Real-time safe: never panics, whatever the bytes.
 pub fn decode_sample(frame: &[u8]) -> Result<(u32, DeviceSample), FrameError> {
-    let (seq, time_s, mut r) = open(frame, SAMPLE_LEN, KIND_SAMPLE)?;
-    let flags: [u8; 4] = r.take();
+    let (seq, time_s, estop, mut r) = open(frame, SAMPLE_LEN, KIND_SAMPLE)?;
     let mut handles = [HandleSample::default(); HANDLES];
     for h in &mut handles {
         h.position_m = r.f64x3();
@@ -150,7 +157,7 @@ pub fn decode_sample(frame: &[u8]) -> Result<(u32, DeviceSample), FrameError> {
         DeviceSample {
             time_s,
             handles,
-            estop: flags[0] != 0,
+            estop,
         },
     ))
 }
@@ -175,8 +182,7 @@ pub fn encode_command(command: &DeviceCommand, seq: u32, buf: &mut [u8; COMMAND_
 ///
 /// Real-time safe: never panics, whatever the bytes.
 pub fn decode_command(frame: &[u8]) -> Result<(u32, DeviceCommand), FrameError> {
-    let (seq, time_s, mut r) = open(frame, COMMAND_LEN, KIND_COMMAND)?;
-    let flags: [u8; 4] = r.take();
+    let (seq, time_s, hold, mut r) = open(frame, COMMAND_LEN, KIND_COMMAND)?;
     let mut handles = [HandleCommand::default(); HANDLES];
     for h in &mut handles {
         h.velocity_m_s = r.f64x3();
@@ -186,7 +192,7 @@ pub fn decode_command(frame: &[u8]) -> Result<(u32, DeviceCommand), FrameError> 
         DeviceCommand {
             time_s,
             handles,
-            hold: flags[0] != 0,
+            hold,
         },
     ))
 }
@@ -198,7 +204,7 @@ pub struct LinkStats {
     pub received: u64,
     /// Frames refused for their size.
     pub bad_length: u64,
-    /// Frames of another protocol or version, or the wrong kind.
+    /// Frames of another protocol or version, the wrong kind, or with reserved bits set.
     pub bad_header: u64,
     /// Frames with a wrong checksum.
     pub bad_checksum: u64,

@@ -140,6 +140,8 @@ fn spec_accepts(table: &[u32; 256], frame: &[u8], len: usize, kind: u16) -> bool
         && u16::from_le_bytes([frame[6], frame[7]]) == kind
         && u32::from_le_bytes(frame[len - 4..].try_into().unwrap())
             == crc32(table, &frame[..len - 4])
+        && frame[20] & !1 == 0 // flags: bit 0 only
+        && frame[21..24] == [0, 0, 0] // three zero bytes
 }
 
 /// One fuzzed frame, and how it was made (for the tally).
@@ -226,7 +228,6 @@ struct Tally {
     accepted: u64,
     disagree_with_spec: u64,
     round_trip_fails: u64,
-    non_canonical: u64,
     wrong_length_error: u64,
 }
 
@@ -268,15 +269,7 @@ fn check(table: &[u32; 256], frame: &[u8], tally: &mut Tally) {
     }
     tally.accepted += 1;
     if reencoded != frame {
-        // the flag byte and the three reserved bytes (and so the checksum) are the only
-        // bytes the codec does not carry through: a defect of its own (test below)
-        let n = frame.len();
-        let rest_same = reencoded[..20] == frame[..20] && reencoded[24..n - 4] == frame[24..n - 4];
-        if rest_same {
-            tally.non_canonical += 1;
-        } else {
-            tally.round_trip_fails += 1;
-        }
+        tally.round_trip_fails += 1;
     }
 }
 
@@ -321,32 +314,40 @@ fn fuzzed_frames_through_the_decoders() {
 }
 
 #[test]
-#[ignore = "defect: the decoders accept a frame whose flag byte has bits other than bit 0 \
-            set, or whose reserved bytes are not zero, and read any set bit as the e-stop or \
-            hold (docs/protocol.md: bit 0, then three zero bytes); decoding then re-encoding \
-            does not give the frame back"]
-fn a_decoded_frame_with_other_flag_bits_re_encodes_to_the_same_bytes() {
+fn a_frame_with_another_flag_bit_or_a_reserved_byte_set_is_refused() {
+    // docs/protocol.md: the flag byte's bit 0, then three zero bytes; a frame with more set
+    // is not a version-1 frame (it once read as an e-stop and did not re-encode to itself)
     let table = crc_table();
+    for (at, byte) in [(20, 0x02u8), (20, 0x81), (21, 0x01), (22, 0x10), (23, 0xFF)] {
+        let mut buf = [0u8; SAMPLE_LEN];
+        encode_sample(&DeviceSample::default(), 1, &mut buf);
+        buf[at] = byte;
+        reseal(&table, &mut buf);
+        assert_eq!(
+            decode_sample(&buf),
+            Err(FrameError::Reserved),
+            "byte {at} = {byte:#x}"
+        );
+        let mut cbuf = [0u8; COMMAND_LEN];
+        encode_command(&DeviceCommand::default(), 1, &mut cbuf);
+        cbuf[at] = byte;
+        reseal(&table, &mut cbuf);
+        assert_eq!(
+            decode_command(&cbuf),
+            Err(FrameError::Reserved),
+            "byte {at} = {byte:#x}"
+        );
+    }
+    // bit 0 alone: the e-stop pressed, the hold asked; and the frame round trips
     let mut buf = [0u8; SAMPLE_LEN];
     encode_sample(&DeviceSample::default(), 1, &mut buf);
-    buf[20] = 0x02; // bit 1: no meaning in version 1; bit 0, the e-stop, clear
+    buf[20] = 0x01;
     reseal(&table, &mut buf);
-    let decoded = decode_sample(&buf);
-    if let Ok((seq, sample)) = decoded {
-        assert!(!sample.estop, "bit 0 is clear: the e-stop is not pressed");
-        let mut again = [0u8; SAMPLE_LEN];
-        encode_sample(&sample, seq, &mut again);
-        assert_eq!(again, buf, "the round trip");
-    }
-    let mut cbuf = [0u8; COMMAND_LEN];
-    encode_command(&DeviceCommand::default(), 1, &mut cbuf);
-    cbuf[22] = 0x10; // a reserved byte
-    reseal(&table, &mut cbuf);
-    if let Ok((seq, command)) = decode_command(&cbuf) {
-        let mut again = [0u8; COMMAND_LEN];
-        encode_command(&command, seq, &mut again);
-        assert_eq!(again, cbuf, "the round trip");
-    }
+    let (seq, sample) = decode_sample(&buf).unwrap();
+    assert!(sample.estop);
+    let mut again = [0u8; SAMPLE_LEN];
+    encode_sample(&sample, seq, &mut again);
+    assert_eq!(again, buf);
 }
 
 /// The sample that `robot` sends after each batch of garbage: finite, its time a marker.

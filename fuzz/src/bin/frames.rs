@@ -1,39 +1,24 @@
 //! AFL++ target: any bytes through both frame decoders. The input's first byte chooses whether
 //! the rest goes as it is or, when it has a frame's length, with its checksum recomputed (so
 //! that the checksum does not hide the fields behind it from the fuzzer). A panic is a crash;
-//! so is a decoded
-//! frame that does not re-encode to the same bytes, apart from the flag byte and the three
-//! reserved bytes (and so the checksum), which the decoders do not carry through (the known
-//! defect, crates/rehabarm-core/tests/fuzz_frames.rs). `frames --write-seeds DIR` writes a
-//! valid sample and a valid command frame as the fuzzer's first inputs.
+//! so is a decoded frame that does not re-encode to the same bytes. `frames --write-seeds DIR`
+//! writes a valid sample and a valid command frame as the fuzzer's first inputs.
 
 use rehabarm_core::udp::{
     decode_command, decode_sample, encode_command, encode_sample, COMMAND_LEN, SAMPLE_LEN,
 };
 use rehabarm_core::{DeviceCommand, DeviceSample};
 
-/// Whether `again` is `frame` but for the flag and reserved bytes and the checksum.
-fn same_but_flags(frame: &[u8], again: &[u8]) -> bool {
-    let n = frame.len();
-    again.len() == n && again[..20] == frame[..20] && again[24..n - 4] == frame[24..n - 4]
-}
-
 fn check(frame: &[u8]) {
     if let Ok((seq, sample)) = decode_sample(frame) {
         let mut again = [0u8; SAMPLE_LEN];
         encode_sample(&sample, seq, &mut again);
-        assert!(
-            same_but_flags(frame, &again),
-            "a sample frame does not round trip"
-        );
+        assert!(again[..] == *frame, "a sample frame does not round trip");
     }
     if let Ok((seq, command)) = decode_command(frame) {
         let mut again = [0u8; COMMAND_LEN];
         encode_command(&command, seq, &mut again);
-        assert!(
-            same_but_flags(frame, &again),
-            "a command frame does not round trip"
-        );
+        assert!(again[..] == *frame, "a command frame does not round trip");
     }
 }
 
