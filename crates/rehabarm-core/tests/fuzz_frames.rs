@@ -273,16 +273,9 @@ fn check(table: &[u32; 256], frame: &[u8], tally: &mut Tally) {
     }
 }
 
-fn size(name: &str, default: u64) -> u64 {
-    std::env::var(name)
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
-}
-
 #[test]
 fn fuzzed_frames_through_the_decoders() {
-    let frames = size("REHABARM_FUZZ_FRAMES", 20_000);
+    let frames = common::size("REHABARM_FUZZ_FRAMES", 20_000);
     let table = crc_table();
     let mut rng = Rng(0x5EED_F4A3);
     let mut tally = Tally::default();
@@ -365,7 +358,7 @@ fn newer(last: Option<u32>, seq: u32) -> bool {
 
 #[test]
 fn fuzzed_frames_through_a_udp_device() {
-    let frames = size("REHABARM_FUZZ_SOCKET_FRAMES", 2_000);
+    let frames = common::size("REHABARM_FUZZ_SOCKET_FRAMES", 2_000);
     let table = crc_table();
     let mut rng = Rng(0xD3_71CE);
     let robot = UdpSocket::bind("127.0.0.1:0").unwrap();

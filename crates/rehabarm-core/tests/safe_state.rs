@@ -331,16 +331,9 @@ fn run(hazard: Hazard, warmup: usize) -> (u64, u64) {
     panic!("{hazard:?}: no safe state within 1.5 s");
 }
 
-fn size(name: &str, default: usize) -> usize {
-    std::env::var(name)
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
-}
-
 #[test]
 fn every_hazard_reaches_the_safe_state_within_two_ticks() {
-    let reps = size("REHABARM_SAFE_STATE_REPS", 30);
+    let reps = common::size("REHABARM_SAFE_STATE_REPS", 30);
     let mut rng = Rng(0x5AFE_57A7);
     println!(
         "safe state: {reps} runs per hazard, seed 0x5AFE_57A7, 1 kHz, ticks counted from the \

@@ -7,6 +7,7 @@
 //! flood's size (default: the test suite's bounded run; `make fuzz` sends 200,000).
 #![allow(clippy::expect_used, clippy::unwrap_used, clippy::panic)] // tests may panic
 
+mod common;
 mod udp_bench;
 
 use std::net::{SocketAddr, UdpSocket};

@@ -7,6 +7,7 @@
 //! the repetitions (default 1: the test suite asserts causes, not times; `make fuzz` runs 10).
 #![allow(clippy::expect_used, clippy::unwrap_used, clippy::panic)] // tests may panic
 
+mod common;
 mod udp_bench;
 
 use rehabarm_core::{FaultCause, FaultEvent, LoopCommand, SafetyState, TickSample};

@@ -140,3 +140,12 @@ pub fn controller(limits: SafetyLimits, mass_kg: f64, k: f64) -> Controller {
     };
     Controller::new(config, Supervisor::new(limits).expect("limits")).expect("config")
 }
+
+/// A campaign's size: the environment variable `name` (`make fuzz` sets the long runs'), else
+/// `default` (the test suite's bounded run).
+pub fn size<T: std::str::FromStr>(name: &str, default: T) -> T {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}

@@ -1,5 +1,6 @@
 //! The loopback bench of the campaigns: the emulator serving a robot at rest, and the
-//! controller's loop thread reaching it through a `UdpDevice`, both in this process.
+//! controller's loop thread reaching it through a `UdpDevice`, both in this process (a test
+//! file that uses it also declares `mod common;`, whose squares it shares).
 #![allow(dead_code)] // each campaign uses what it needs
 
 use std::net::{SocketAddr, UdpSocket};
@@ -10,8 +11,10 @@ use std::time::{Duration, Instant};
 
 use rehabarm_core::{
     spawn, AxisParams, Controller, ControllerConfig, CoreError, LevelMapping, LoopConfig,
-    LoopHandle, Polygon, SafetyLimits, Supervisor, TickSample, UdpDevice,
+    LoopHandle, SafetyLimits, Supervisor, TickSample, UdpDevice,
 };
+
+pub use super::common::square;
 use rehabarm_sim::{
     serve, EmulatorConfig, EmulatorStats, SimDevice, SubjectParams, VirtualSubject,
 };
@@ -21,20 +24,6 @@ pub const TRAVEL: [[[f64; 2]; 3]; 2] = [
     [[-0.8, -0.02], [-0.4, 0.4], [-0.1, 0.1]],
     [[0.02, 0.8], [-0.4, 0.4], [-0.1, 0.1]],
 ];
-
-/// An axis-aligned square of half side `half` centred on (cx, cy), its centre the reference.
-pub fn square(cx: f64, cy: f64, half: f64) -> Polygon {
-    Polygon::new(
-        &[
-            [cx - half, cy - half],
-            [cx + half, cy - half],
-            [cx + half, cy + half],
-            [cx - half, cy + half],
-        ],
-        [cx, cy],
-    )
-    .expect("a square")
-}
 
 /// The bench's limits (docs/safety.md, "The robot's limits") with this device timeout and
 /// sample age [s].
