@@ -13,6 +13,8 @@
 
 mod common;
 
+use common::Rng;
+
 use std::net::UdpSocket;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::time::{Duration, Instant};
@@ -22,28 +24,6 @@ use rehabarm_core::udp::{
     KIND_COMMAND, KIND_SAMPLE, SAMPLE_LEN,
 };
 use rehabarm_core::{Device, DeviceCommand, DeviceSample, HandleCommand, HandleSample, UdpDevice};
-
-/// SplitMix64: a small seeded generator, enough to draw bytes and choices.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n as u64) as usize
-    }
-    fn byte(&mut self) -> u8 {
-        self.next() as u8
-    }
-    fn chance(&mut self, one_in: usize) -> bool {
-        self.below(one_in) == 0
-    }
-}
 
 /// Values that break careless parsing: non-finite, extreme, subnormal, signed zero, NaNs
 /// with payloads.
