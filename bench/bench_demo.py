@@ -24,10 +24,10 @@ from pathlib import Path
 
 import benchlib
 from rehabarm import Setup, Subject, _core, build_workspaces
-from rehabarm.demo import DEMO_HEIGHTS_MM
-from rehabarm.plan import plan_rounds
-from rehabarm.protocol import read_protocol
-from rehabarm.sim import core_bench
+from rehabarm.apps.demo import DEMO_HEIGHTS_MM
+from rehabarm.control.tasks import core_bench
+from rehabarm.session.plan import plan_rounds
+from rehabarm.session.protocol import read_protocol
 
 
 def simulation_alone(height_mm: float) -> tuple[float, float]:

@@ -2,7 +2,7 @@
 
 The decision: refit the networks on a history of 1,200 rounds (the paper's 1,200 groups of
 indicators) and score the 121 candidate levels by TOPSIS
-(:meth:`rehabarm.difficulty.DifficultyController.update`). The peer does the same job with the
+(:meth:`rehabarm.adapt.difficulty.DifficultyController.update`). The peer does the same job with the
 radial-basis tool a user would otherwise pick, ``scipy.interpolate.RBFInterpolator`` (Gaussian
 kernel of the same width, smoothing for noisy data), then the same TOPSIS scoring. Median of 30
 decisions each. Run: ``make bench``.
@@ -17,7 +17,8 @@ import numpy as np
 from scipy.interpolate import RBFInterpolator
 
 import benchlib
-from rehabarm.difficulty import DifficultyController, topsis
+from rehabarm.adapt.difficulty import DifficultyController
+from rehabarm.adapt.topsis import topsis
 
 REPEATS = 30
 L = 0.22672

@@ -35,7 +35,7 @@ import shapely
 from shapely.geometry import LineString, Point, Polygon
 
 import benchlib
-from rehabarm.constraint import RepulsiveField
+from rehabarm.field.repulsive import RepulsiveField
 
 BENCH_ID = "field_query_both_handles_1000_vertices"
 ETA, D0 = 530.0, 0.1

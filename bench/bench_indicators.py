@@ -1,6 +1,6 @@
 """Indicators of one 10 s round at 1 kHz, filter included: rehabarm beside plain scipy.
 
-* **rehabarm**: :func:`rehabarm.indicators.measure` with the default settings (input checks,
+* **rehabarm**: :func:`rehabarm.assess.indicators.measure` with the default settings (input checks,
   the zero-phase Butterworth filter, Eq 12-14, and the extras: SPARC, speed peaks, normalised
   jerk, path length ratio).
 * **plain scipy** (the peer): ``butter`` + ``sosfiltfilt`` on the positions, the speed by
@@ -19,8 +19,8 @@ import numpy as np
 from scipy import signal
 
 import benchlib
-from rehabarm.desired import minimum_jerk
-from rehabarm.indicators import measure
+from rehabarm.assess.desired import minimum_jerk
+from rehabarm.assess.indicators import measure
 
 REPEATS = 200
 

@@ -117,7 +117,7 @@ def serve(root: Path) -> tuple[subprocess.Popen[bytes], str]:
     (root / "protocols").mkdir()
     (root / "protocols" / "benchlive.toml").write_text(PROTOCOL, encoding="utf-8")
     port = free_port()
-    command = [sys.executable, "-c", "from rehabarm.cli import main; main()", "serve"]
+    command = [sys.executable, "-c", "from rehabarm.apps.cli import main; main()", "serve"]
     command += ["--port", str(port), "--db", f"sqlite:///{root / 'bench.db'}", "--device", "sim"]
     command += ["--protocols", str(root / "protocols")]
     log = (root / "server.log").open("wb")

@@ -4,12 +4,12 @@ The Rust campaigns measure every hazard through the controller's tick
 (``crates/rehabarm-core/tests/safe_state.rs``) and end to end over UDP with the emulator
 (``crates/rehabarm-sim/tests/safe_state_udp.rs``). This script measures what Python adds:
 
-* **the software e-stop** through :class:`rehabarm.control.ControlLoop` in real time, on the
+* **the software e-stop** through :class:`rehabarm.control.loop.ControlLoop` in real time, on the
   simulated robot and over UDP to ``rehabarm emulate``: ticks from the time the e-stop took
   effect (``command_timed``) to the first row in fault with a zero command, and the wall time
   of the call; then reset, arm and start, and again.
 * **the dashboard's e-stop**: ``POST /api/estop`` (FastAPI's TestClient against
-  :func:`rehabarm.server.create_app`, a session on the simulated robot in real time): the
+  :func:`rehabarm.apps.server.create_app`, a session on the simulated robot in real time): the
   request's wall time until its answer "fault" (the loop had applied it: the next tick holds);
   then reset and resume, and again. Each e-stop's operator event must carry the time of its
   fault event.
@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from rehabarm import Setup, Subject, build_workspaces
-from rehabarm.control import ControlLoop
+from rehabarm.control.loop import ControlLoop
 from rehabarm.errors import CommandRefusedError
 
 TESTS = Path(__file__).resolve().parents[1] / "tests"

@@ -1,6 +1,6 @@
 """Writing 1 kHz samples to the session database, beside plain sqlite3 and Parquet.
 
-The job: 60 s of both handles' samples (:data:`rehabarm.records.SAMPLE_SCHEMA`, 27 columns),
+The job: 60 s of both handles' samples (:data:`rehabarm.session.records.SAMPLE_SCHEMA`, 27 columns),
 handed over as a 1 kHz loop would, 50 rows every 50 ms. The real-time pacing is replaced by
 calling at once: the rehabarm writer gets ``flush_interval_s=0`` so that it commits a chunk at
 each call, as it does in real time when the calls come every 50 ms.
@@ -36,7 +36,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 import benchlib
-from rehabarm.records import SAMPLE_SCHEMA
+from rehabarm.session.records import SAMPLE_SCHEMA
 from rehabarm.store import open_store
 
 sys.path.insert(0, str(benchlib.REPO / "tests"))

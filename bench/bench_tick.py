@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 import benchlib
-from rehabarm.desired import minimum_jerk
+from rehabarm.assess.desired import minimum_jerk
 
 DT = 0.001
 

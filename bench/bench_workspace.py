@@ -3,7 +3,7 @@
 What is compared, in one run on one machine:
 
 * **FK throughput** (configurations per second) of the 7-DOF left arm of a 1765 mm subject, the
-  same chain built three times: rehabarm's :class:`~rehabarm.kinematics.DHChain` (batched
+  same chain built three times: rehabarm's :class:`~rehabarm.model.kinematics.DHChain` (batched
   ``positions`` and ``forward``), roboticstoolbox-python (``DHRobot.fkine`` per sample and on a
   trajectory, and its compiled ``ETS.eval`` on a batch) and pinocchio (``forwardKinematics`` +
   ``updateFramePlacement`` called per sample from Python, with the tool frame left in ``data``
@@ -39,8 +39,8 @@ from spatialmath import SE3
 
 import benchlib
 from rehabarm import ArmModel, Setup, Subject, arm_model, build_workspace, build_workspaces
-from rehabarm.kinematics import DHChain
-from rehabarm.workspace import section_points
+from rehabarm.model.kinematics import DHChain
+from rehabarm.model.workspace import section_points
 
 SEED = 0
 HEIGHT_MM = 1765

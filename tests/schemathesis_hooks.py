@@ -16,7 +16,7 @@ from typing import Any
 
 import schemathesis
 
-from rehabarm.server.fields import DEVICE_PATTERN
+from rehabarm.apps.server.fields import DEVICE_PATTERN
 
 
 @schemathesis.hook

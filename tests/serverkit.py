@@ -18,7 +18,7 @@ from typing import Any
 from fastapi.testclient import TestClient
 
 from pg import free_port
-from rehabarm.server import create_app
+from rehabarm.apps.server import create_app
 
 EXE = str(Path(sys.executable).with_name("rehabarm"))
 

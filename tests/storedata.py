@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from rehabarm.records import SAMPLE_SCHEMA, EventRecord, RoundRecord, SideRound
+from rehabarm.session.records import SAMPLE_SCHEMA, EventRecord, RoundRecord, SideRound
 
 SUBJECT = {"height_mm": 1765.0, "rom": {"left": {"elbow_flexion_deg": [0.0, 140.0]}}}
 SETUP = {"table_height_mm": 750.0, "handle_travel_mm": [[-500.0, 0.0], [0.0, 500.0]]}

@@ -7,7 +7,7 @@ import shapely
 from hypothesis import strategies as st
 from shapely.geometry import Point, Polygon
 
-from rehabarm.constraint import interior_reference
+from rehabarm.field.repulsive import interior_reference
 
 points = st.tuples(st.floats(-0.7, 0.7), st.floats(-0.7, 0.7)).map(np.array)
 

@@ -18,9 +18,10 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from rehabarm import Setup, Subject, analysis, build_workspaces
-from rehabarm.protocol import read_protocol
-from rehabarm.session import SessionRunner
+from rehabarm import Setup, Subject, build_workspaces
+from rehabarm.report import analysis
+from rehabarm.session.protocol import read_protocol
+from rehabarm.session.runner import SessionRunner
 
 HEIGHTS_MM = (1750.0, 1780.0)
 ETA0 = {"left": 530.0, "right": 560.0}  # the paper's result of experiment 1

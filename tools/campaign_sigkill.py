@@ -47,8 +47,8 @@ rest_s = 0.1
 def child(url: str, log_path: str, protocol_path: str) -> None:
     """Run ``rehabarm session run`` with the runner paced in real time and its callbacks
     logged (the command line has no option for either; the runner has both)."""
-    import rehabarm.session as session_module
-    from rehabarm.cli import main
+    import rehabarm.session.runner as session_module
+    from rehabarm.apps.cli import main
 
     log = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
 

@@ -33,12 +33,13 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 from scipy import stats
 
-from rehabarm import Setup, Subject, analysis, build_workspaces
-from rehabarm.demo import DEMO_HEIGHTS_MM
-from rehabarm.protocol import read_protocol
-from rehabarm.records import RoundRecord
-from rehabarm.session import SessionRunner
-from rehabarm.subject import SIDES
+from rehabarm import Setup, Subject, build_workspaces
+from rehabarm.apps.demo import DEMO_HEIGHTS_MM
+from rehabarm.model.subject import SIDES
+from rehabarm.report import analysis
+from rehabarm.session.protocol import read_protocol
+from rehabarm.session.records import RoundRecord
+from rehabarm.session.runner import SessionRunner
 
 
 def experiments(args: tuple[float, int, float | None]) -> tuple[dict, list[RoundRecord]]:

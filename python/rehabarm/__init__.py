@@ -10,17 +10,19 @@ built from the same version as this Python code.
 """
 
 from rehabarm import _core
-from rehabarm.arm import ArmModel, arm_model
-from rehabarm.constraint import EtaDecision, EtaLearner, RepulsiveField
-from rehabarm.desired import DesiredIndicators, desired_indicators
-from rehabarm.difficulty import ControllerSettings, Decision, DifficultyController, topsis
+from rehabarm.adapt.difficulty import ControllerSettings, Decision, DifficultyController
+from rehabarm.adapt.rbf import RBFNetwork
+from rehabarm.adapt.topsis import topsis
+from rehabarm.assess.desired import DesiredIndicators, desired_indicators
+from rehabarm.assess.indicators import Indicators, IndicatorSettings, measure
 from rehabarm.errors import BoundaryError, ConfigError, InputError, RehabarmError, WorkspaceError
-from rehabarm.indicators import Indicators, IndicatorSettings, measure
-from rehabarm.kinematics import DHChain
-from rehabarm.rbf import RBFNetwork
-from rehabarm.setup import Setup
-from rehabarm.subject import JOINTS, SIDES, JointRanges, Subject
-from rehabarm.workspace import (
+from rehabarm.field.learning import EtaDecision, EtaLearner
+from rehabarm.field.repulsive import RepulsiveField
+from rehabarm.model.arm import ArmModel, arm_model
+from rehabarm.model.bench import Setup
+from rehabarm.model.kinematics import DHChain
+from rehabarm.model.subject import JOINTS, SIDES, JointRanges, Subject
+from rehabarm.model.workspace import (
     Workspace,
     build_workspace,
     build_workspaces,

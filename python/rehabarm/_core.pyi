@@ -26,7 +26,7 @@ def fault_causes() -> list[str]:
 
 @final
 class RepulsiveField:
-    """The repulsive field of Eq 5-7 on one boundary polygon (see rehabarm.constraint)."""
+    """The repulsive field of Eq 5-7 on one boundary polygon (see rehabarm.field.repulsive)."""
 
     def __new__(
         cls,
@@ -93,7 +93,7 @@ def write_samples_csv(
     force_human_n: NDArray[np.float64],
     force_rep_n: NDArray[np.float64],
 ) -> None:
-    """Write a simulated run's samples as CSV (rehabarm.sim.SimResult.write_csv)."""
+    """Write a simulated run's samples as CSV (rehabarm.session.simulate.SimResult.write_csv)."""
 
 def emulate(
     host: str,

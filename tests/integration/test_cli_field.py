@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from rehabarm import Setup, Subject, build_workspaces, save_workspaces
-from rehabarm.constraint import RepulsiveField
+from rehabarm.field.repulsive import RepulsiveField
 
 EXE = str(Path(sys.executable).with_name("rehabarm"))
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rehabarm.desired import PAPER_DURATIONS_S, minimum_jerk
+from rehabarm.assess.desired import PAPER_DURATIONS_S, minimum_jerk
 
 EXE = str(Path(sys.executable).with_name("rehabarm"))
 START, END = np.array([-400.0, 200.0]), np.array([-230.0, 50.0])

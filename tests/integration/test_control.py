@@ -1,7 +1,7 @@
-"""rehabarm.control.ControlLoop: the core's loop thread under Python's control.
+"""rehabarm.control.loop.ControlLoop: the core's loop thread under Python's control.
 
-Checked against independent truth: the stepped loop against ``rehabarm.sim.simulate`` (the
-same controller, device and subject driven by ``run_rounds`` instead of the loop thread), ramps
+Checked against independent truth: the stepped loop against ``rehabarm.session.simulate.simulate``
+(the same controller, device and subject driven by ``run_rounds`` instead of the loop thread), ramps
 against their closed form, the UDP device against ``rehabarm emulate`` in another process.
 """
 
@@ -22,11 +22,13 @@ import pytest
 
 from emulator import start_emulator, stop_emulator
 from rehabarm import Setup, Subject, build_workspaces
-from rehabarm.control import ControlLoop, LoopReport, parse_device
+from rehabarm.control.devices import parse_device
+from rehabarm.control.loop import ControlLoop, LoopReport
+from rehabarm.control.tasks import task_tuple
 from rehabarm.errors import CommandRefusedError, InputError
-from rehabarm.plots import PAPER_TARGETS_MM
-from rehabarm.sim import simulate, task_tuple
-from rehabarm.subject import SIDES
+from rehabarm.model.subject import SIDES
+from rehabarm.report.plots import PAPER_TARGETS_MM
+from rehabarm.session.simulate import simulate
 
 EXE = str(Path(sys.executable).with_name("rehabarm"))
 DT = 0.001
@@ -384,7 +386,7 @@ CHILD = textwrap.dedent(
     import json, time
     import pytest
     from rehabarm import Setup, Subject, build_workspaces
-    from rehabarm.control import ControlLoop
+    from rehabarm.control.loop import ControlLoop
 
     spaces = build_workspaces(Subject(height_mm=1765), Setup(), samples=20_000, seed=0)
     loop = ControlLoop(spaces, Setup(), mode="realtime")
@@ -431,9 +433,9 @@ def test_the_guides_example_runs_as_printed(capsys: pytest.CaptureFixture[str]) 
 def test_the_module_docstring_example() -> None:
     import doctest
 
-    import rehabarm.control
+    import rehabarm.control.loop
 
-    result = doctest.testmod(rehabarm.control, optionflags=doctest.ELLIPSIS)
+    result = doctest.testmod(rehabarm.control.loop, optionflags=doctest.ELLIPSIS)
     assert result.attempted >= 4
     assert result.failed == 0
 

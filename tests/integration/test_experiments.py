@@ -12,9 +12,10 @@ import json
 
 import pytest
 
-from rehabarm import Setup, Subject, analysis, build_workspaces
-from rehabarm.protocol import read_protocol
-from rehabarm.session import SessionRunner
+from rehabarm import Setup, Subject, build_workspaces
+from rehabarm.report import analysis
+from rehabarm.session.protocol import read_protocol
+from rehabarm.session.runner import SessionRunner
 
 pytestmark = pytest.mark.slow
 

@@ -1,6 +1,6 @@
 """After a fault, a session never restarts motion by itself on a robot; a reset is refused while
 its cause is there and leaves the robot holding until a resume; an e-stop at any moment, before
-the loop exists included, latches (rehabarm.recovery).
+the loop exists included, latches (rehabarm.session.recovery).
 
 The robot is ``rehabarm emulate`` over UDP, its e-stop input pressed (``--estop AT FOR``) or its
 link cut (``--silence AT FOR``) for a while, or the simulator in real time. The truth is the
@@ -23,8 +23,8 @@ import pytest
 from emulator import start_emulator, stop_emulator
 from rehabarm import Setup, Subject, build_workspaces
 from rehabarm.errors import CommandRefusedError, SessionError
-from rehabarm.protocol import Protocol
-from rehabarm.session import SessionResult, SessionRunner
+from rehabarm.session.protocol import Protocol
+from rehabarm.session.runner import SessionResult, SessionRunner
 from rehabarm.store import open_store
 
 IDLE, READY, RUNNING, PAUSED, FAULT = range(5)

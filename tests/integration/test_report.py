@@ -1,4 +1,4 @@
-"""rehabarm.report on realistic synthetic sessions of the paper's two experiments.
+"""rehabarm.report.html on realistic synthetic sessions of the paper's two experiments.
 
 The sessions are built here from seeded numpy (the shapes the session runner stores): experiment
 1, 20 reach rounds at k 0.08 and 20 boundary traces learning eta; experiment 2, 4 trials of 10
@@ -20,11 +20,17 @@ import pyarrow as pa
 import pytest
 from typer.testing import CliRunner
 
-from rehabarm import analysis
-from rehabarm.cli import app, report_command
-from rehabarm.constraint import EtaDecision
-from rehabarm.records import SAMPLE_SCHEMA, EventRecord, RoundRecord, SessionInfo, SideRound
-from rehabarm.report import FIGURES, write_report
+from rehabarm.apps.cli import app, report_command
+from rehabarm.field.learning import EtaDecision
+from rehabarm.report import analysis
+from rehabarm.report.html import FIGURES, write_report
+from rehabarm.session.records import (
+    SAMPLE_SCHEMA,
+    EventRecord,
+    RoundRecord,
+    SessionInfo,
+    SideRound,
+)
 
 TARGETS_M = {"left": ((-0.400, 0.200), (-0.230, 0.050)), "right": ((0.400, 0.200), (0.230, 0.050))}
 L_M = math.dist(*TARGETS_M["left"])  # 226.72 mm

@@ -18,11 +18,11 @@ import pytest
 from shapely.geometry import Polygon
 
 from rehabarm import __version__
-from rehabarm.protocol import builtin_protocols, load_protocol
-from rehabarm.setup import Setup
+from rehabarm.model.bench import Setup
+from rehabarm.model.subject import Subject
+from rehabarm.model.workspace import build_workspaces
+from rehabarm.session.protocol import builtin_protocols, load_protocol
 from rehabarm.store import open_store
-from rehabarm.subject import Subject
-from rehabarm.workspace import build_workspaces
 from serverkit import (
     CSRF,
     SAMPLES,

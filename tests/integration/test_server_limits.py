@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from rehabarm.server.app import ECHO_CHARS
-from rehabarm.server.security import MAX_BODY_BYTES
+from rehabarm.apps.server.app import ECHO_CHARS
+from rehabarm.apps.server.security import MAX_BODY_BYTES
 from serverkit import CSRF, add_subject, client, serve
 
 HUGE = 50 * 2**20  #: a 50 MB body

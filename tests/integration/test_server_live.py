@@ -18,9 +18,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from rehabarm.records import SAMPLE_SCHEMA
-from rehabarm.server.live import LiveHub
-from rehabarm.server.messages import MESSAGES
+from rehabarm.apps.server.live import LiveHub
+from rehabarm.apps.server.messages import MESSAGES
+from rehabarm.session.records import SAMPLE_SCHEMA
 from serverkit import CSRF, WS, add_subject, client, start
 
 L_M = math.dist((-400.0, 200.0), (-230.0, 50.0)) * 1e-3  #: the tiny protocol's reach

@@ -9,15 +9,16 @@ import shutil
 import subprocess
 from pathlib import Path
 
-from rehabarm.server import messages
+from rehabarm.apps.server import messages
 
 REPO = Path(__file__).resolve().parents[2]
-COMMITTED = REPO / "python" / "rehabarm" / "server" / "static" / "messages.js"
+COMMITTED = REPO / "python" / "rehabarm" / "apps" / "server" / "static" / "messages.js"
 
 
 def test_the_committed_messages_js_is_current() -> None:
     assert COMMITTED.read_text(encoding="utf-8") == messages.javascript(), (
-        "regenerate: python -m rehabarm.server.messages > python/rehabarm/server/static/messages.js"
+        "regenerate: python -m rehabarm.apps.server.messages"
+        " > python/rehabarm/apps/server/static/messages.js"
     )
 
 

@@ -18,8 +18,8 @@ from typing import Any
 
 import pytest
 
+from rehabarm.model.subject import JointRanges
 from rehabarm.store import open_store
-from rehabarm.subject import JointRanges
 from serverkit import CSRF, add_subject, client, protocols_dir, serve
 
 SCHEMATHESIS = str(Path(sys.executable).with_name("schemathesis"))

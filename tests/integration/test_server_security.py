@@ -15,10 +15,10 @@ import websockets.exceptions
 import websockets.sync.client
 from starlette.testclient import WebSocketDenialResponse
 
+from rehabarm.apps.server import create_app, run
+from rehabarm.apps.server.logs import RedactToken
+from rehabarm.apps.server.security import check_bind
 from rehabarm.errors import InputError
-from rehabarm.server import create_app, run
-from rehabarm.server.logs import RedactToken
-from rehabarm.server.security import check_bind
 from serverkit import BASE, CSRF, WS, Served, client, serve
 
 EXE = str(Path(sys.executable).with_name("rehabarm"))

@@ -21,10 +21,10 @@ import pytest
 
 from emulator import start_emulator
 from rehabarm import Setup, Subject, build_workspaces
-from rehabarm.constraint import RepulsiveField
 from rehabarm.errors import InputError, SessionError
-from rehabarm.protocol import ProtocolSource, read_protocol
-from rehabarm.session import SessionRunner
+from rehabarm.field.repulsive import RepulsiveField
+from rehabarm.session.protocol import ProtocolSource, read_protocol
+from rehabarm.session.runner import SessionRunner
 from rehabarm.store import open_store
 
 EXE = str(Path(sys.executable).with_name("rehabarm"))

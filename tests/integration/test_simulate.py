@@ -1,4 +1,4 @@
-"""``rehabarm simulate`` and rehabarm.sim: the virtual subject on the simulated robot."""
+"""``rehabarm simulate`` and rehabarm.control.tasks: the virtual subject on the simulated robot."""
 
 from __future__ import annotations
 
@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from rehabarm import Setup, Subject, build_workspaces, save_workspaces
-from rehabarm.indicators import measure_recording
-from rehabarm.recording import read_recording
-from rehabarm.sim import CSV_COLUMNS, simulate
+from rehabarm.assess.indicators import measure_recording
+from rehabarm.assess.recordings import read_recording
+from rehabarm.session.simulate import CSV_COLUMNS, simulate
 
 EXE = str(Path(sys.executable).with_name("rehabarm"))
 

@@ -25,8 +25,9 @@ import sqlalchemy as sa
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
 
+from rehabarm.assess.indicators import INDICATOR_KEYS
 from rehabarm.errors import InputError
-from rehabarm.records import INDICATOR_KEYS, SAMPLE_SCHEMA
+from rehabarm.session.records import SAMPLE_SCHEMA
 from rehabarm.store import ABORT_REASON, open_store
 from rehabarm.store.schema import metadata
 from storedata import PROTOCOL, SETUP, SUBJECT, event, round_record, same, sample_table
@@ -260,7 +261,8 @@ from rehabarm.store import open_store
 store = open_store(sys.argv[1])
 s = store.start_session(store.ensure_subject("S09", {}), store.ensure_setup({}), "p", "", {},
                         "0.1.0", None)
-store.add_event(s, __import__("rehabarm.records").records.EventRecord(4.5, 0, "fault", "X"))
+records = __import__("rehabarm.session.records").session.records
+store.add_event(s, records.EventRecord(4.5, 0, "fault", "X"))
 print(s, __import__("os").getpid())
 """
 

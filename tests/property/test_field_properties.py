@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rehabarm.constraint import RepulsiveField
+from rehabarm.field.repulsive import RepulsiveField
 from strategies import points, polygons
 
 SETTINGS = settings(max_examples=300, deadline=None, derandomize=True)

@@ -16,7 +16,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from rehabarm.records import SAMPLE_SCHEMA
+from rehabarm.session.records import SAMPLE_SCHEMA
 from rehabarm.store import Store, open_store
 from storedata import SETUP, SUBJECT, round_record, sample_table
 

@@ -1,4 +1,4 @@
-"""rehabarm.analysis on hand-built records with known answers."""
+"""rehabarm.report.analysis on hand-built records with known answers."""
 
 from __future__ import annotations
 
@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from rehabarm import analysis
 from rehabarm.errors import InputError
-from rehabarm.records import EventRecord, RoundRecord, SessionInfo, SideRound
+from rehabarm.report import analysis
+from rehabarm.session.records import EventRecord, RoundRecord, SessionInfo, SideRound
 
 DESIRED = {"peak_speed_m_s": 0.17004, "smoothness": 8 / 15, "duration_s": 2.5}
 

@@ -1,6 +1,6 @@
 """The 7-DOF arm against an independent model: products of exponentials about anatomical axes.
 
-The DH tables of rehabarm.arm were derived by hand; here the same arm is written as rotations
+The DH tables of rehabarm.model.arm were derived by hand; here the same arm is written as rotations
 about the joint axes of the zero pose (arm hanging, palm to the midline, thumb forwards), each
 through its joint centre, composed with scipy's rotations. The two must agree for any angles.
 """

@@ -6,9 +6,10 @@ from __future__ import annotations
 import pytest
 
 from rehabarm.errors import ConfigError, InputError
-from rehabarm.protocol import RETRYABLE, Protocol, RecoverySettings
-from rehabarm.setup import BenchLimits, Setup
-from rehabarm.subject import fm_ue_per_side
+from rehabarm.model.bench import BenchLimits, Setup
+from rehabarm.model.subject import fm_ue_per_side
+from rehabarm.session.protocol import Protocol
+from rehabarm.session.recovery import RETRYABLE, RecoverySettings
 
 REACH = {"name": "r", "rounds": 1, "task": "reach", "k": 0.08, "duration_s": 1.0}
 LEVEL = {"name": "l", "rounds": 1, "task": "reach", "learner": "difficulty", "duration_s": 1.0}

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from rehabarm import ConfigError, Setup, Subject
-from rehabarm.subject import JOINTS
+from rehabarm.model.subject import JOINTS
 
 
 def write(tmp_path: Path, text: str, name: str = "cfg.toml") -> Path:

@@ -8,14 +8,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from shapely.geometry import LineString, Point, Polygon
 
-from rehabarm.constraint import (
-    EtaLearner,
+from rehabarm.errors import BoundaryError, InputError
+from rehabarm.field.learning import EtaLearner
+from rehabarm.field.repulsive import (
     RepulsiveField,
     force_line,
     interior_reference,
     max_curvature_distance_m,
 )
-from rehabarm.errors import BoundaryError, InputError
 from strategies import points, polygons
 
 SQUARE = np.array([[-0.3, -0.3], [0.3, -0.3], [0.3, 0.3], [-0.3, 0.3]])

@@ -14,10 +14,11 @@ from pymcdm.normalizations import vector_normalization
 from sklearn.base import clone
 from sklearn.utils.estimator_checks import check_estimator
 
-from rehabarm.desired import PAPER_DURATIONS_S, desired_indicators
-from rehabarm.difficulty import ControllerSettings, DifficultyController, topsis
+from rehabarm.adapt.difficulty import ControllerSettings, DifficultyController
+from rehabarm.adapt.rbf import RBFNetwork
+from rehabarm.adapt.topsis import topsis
+from rehabarm.assess.desired import PAPER_DURATIONS_S, desired_indicators
 from rehabarm.errors import ConfigError, InputError
-from rehabarm.rbf import RBFNetwork
 
 L = 0.22672
 

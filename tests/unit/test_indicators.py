@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 from scipy import integrate
 
-from rehabarm.desired import (
+from rehabarm.assess.desired import (
     PAPER_DURATIONS_S,
     desired_indicators,
     fitts_duration_s,
     minimum_jerk,
 )
+from rehabarm.assess.indicators import IndicatorSettings, Targets, measure, sparc
 from rehabarm.errors import ConfigError, InputError
-from rehabarm.indicators import IndicatorSettings, Targets, measure, sparc
 
 START = np.array([-0.400, 0.200])
 END = np.array([-0.230, 0.050])
@@ -298,7 +298,7 @@ def test_settings_are_validated() -> None:
 def test_the_filter_is_scipys_sosfiltfilt(order: int, cutoff: float) -> None:
     from scipy import signal
 
-    from rehabarm.indicators import _butter, _sosfiltfilt
+    from rehabarm.assess.indicators import _butter, _sosfiltfilt
 
     sos, zi, pad = _butter(order, cutoff, 1000.0)
     x = np.random.default_rng(order).normal(size=(3, 2001)).cumsum(axis=1)

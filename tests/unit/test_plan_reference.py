@@ -1,5 +1,5 @@
-"""The desired indicators as a round is measured (rehabarm.plan.reference): closed forms of the
-minimum-jerk reach cut at a fraction of its peak speed."""
+"""The desired indicators as a round is measured (rehabarm.assess.errors.reference): closed forms
+of the minimum-jerk reach cut at a fraction of its peak speed."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ import math
 
 import pytest
 
-from rehabarm.desired import desired_indicators
-from rehabarm.indicators import IndicatorSettings
-from rehabarm.plan import reference
+from rehabarm.assess.desired import desired_indicators
+from rehabarm.assess.errors import reference
+from rehabarm.assess.indicators import IndicatorSettings
 
 L_M = 0.22672  # the paper's reach
 

@@ -8,7 +8,7 @@ import pytest
 from matplotlib.figure import Figure
 
 from rehabarm.errors import InputError
-from rehabarm.plots import figure_path, save
+from rehabarm.report.plots import figure_path, save
 
 
 @pytest.mark.parametrize("name", ["f.png", "f.svg", "f.pdf", "F.PDF"])

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from rehabarm import Setup, Subject, build_workspaces
-from rehabarm.desired import desired_indicators
-from rehabarm.plan import plan_rounds
-from rehabarm.pretrain import stored_groups, sweep_plan
-from rehabarm.protocol import load_protocol
-from rehabarm.records import RoundRecord, SideRound
+from rehabarm.assess.desired import desired_indicators
+from rehabarm.session.plan import plan_rounds
+from rehabarm.session.pretrain import stored_groups, sweep_plan
+from rehabarm.session.protocol import load_protocol
+from rehabarm.session.records import RoundRecord, SideRound
 
 SLOW = desired_indicators(0.22672, duration_s=4.5)
 FAST = desired_indicators(0.22672, duration_s=1.5)
@@ -80,8 +80,8 @@ def minimum_jerk(duration_s: float, length_m: float, t_s: np.ndarray) -> np.ndar
 
 
 def test_a_reach_broken_into_pieces_is_not_one_movement() -> None:
-    from rehabarm.indicators import IndicatorSettings, measure
-    from rehabarm.plan import ONE_MOVEMENT_FRACTION, one_movement, reach_errors
+    from rehabarm.assess.errors import ONE_MOVEMENT_FRACTION, one_movement, reach_errors
+    from rehabarm.assess.indicators import IndicatorSettings, measure
 
     settings = IndicatorSettings(segmentation="speed", onset_fraction=0.05)
     t = np.arange(0, 6.0, 1e-3)
@@ -104,11 +104,12 @@ def test_a_reach_broken_into_pieces_is_not_one_movement() -> None:
     planned = plan_rounds(load_protocol("experiment2"), spaces)[0]  # level 1: 4.5 s
     assert planned.allowed_s == pytest.approx(1.5 * 4.5)  # time_allowed's default
     plain = reach_errors(SLOW, piece)
-    censored = reach_errors(SLOW, piece, planned)
+    censored = reach_errors(SLOW, piece, planned.phase.distance_m, planned.allowed_s)
     assert plain[2] == pytest.approx(SLOW.duration_s - piece.duration_s)
     assert censored[:2] == plain[:2]
     assert censored[2] == pytest.approx(SLOW.duration_s - 1.5 * 4.5)
-    assert reach_errors(SLOW, whole, planned) == reach_errors(SLOW, whole)
+    allowed = (planned.phase.distance_m, planned.allowed_s)
+    assert reach_errors(SLOW, whole, *allowed) == reach_errors(SLOW, whole)
 
 
 def test_a_stored_broken_reach_reads_as_too_slow() -> None:

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rehabarm.assess.recordings import Recording, read_recording
 from rehabarm.errors import InputError
-from rehabarm.recording import Recording, read_recording
 
 
 def write(tmp_path: Path, text: str) -> Path:

@@ -18,8 +18,8 @@ from hypothesis.extra import numpy as hnp
 
 from rehabarm import _core
 from rehabarm.errors import InputError
-from rehabarm.sim import CSV_COLUMNS, SimResult
-from rehabarm.subject import SIDES
+from rehabarm.model.subject import SIDES
+from rehabarm.session.simulate import CSV_COLUMNS, SimResult
 
 #: Decimals of each value column, as SimResult.write_csv documents them (1 us, 0.1 um, 10 uN).
 DECIMALS = {"t_s": 6, "x_mm": 4, "y_mm": 4, "fx_human_n": 5, "fy_human_n": 5}

@@ -1,4 +1,5 @@
-"""Training protocols (rehabarm.protocol): the builtin experiments and every validation rule."""
+"""Training protocols (rehabarm.session.protocol): the builtin experiments and every validation
+rule."""
 
 from __future__ import annotations
 
@@ -13,17 +14,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rehabarm.difficulty import ControllerSettings
+from rehabarm.adapt.difficulty import ControllerSettings, DifficultySettings
 from rehabarm.errors import ConfigError, InputError
-from rehabarm.protocol import (
-    DifficultySettings,
+from rehabarm.model.bench import Setup
+from rehabarm.session.protocol import (
     Phase,
     Protocol,
     builtin_protocols,
     load_protocol,
     read_protocol,
 )
-from rehabarm.setup import Setup
 
 # the paper's targets, left handle [mm], and the reach between them: hypot(170, 150) mm
 FROM_MM, TO_MM = (-400.0, 200.0), (-230.0, 50.0)

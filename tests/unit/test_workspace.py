@@ -24,8 +24,8 @@ from rehabarm import (
     load_workspaces,
     save_workspaces,
 )
-from rehabarm.plots import PAPER_TARGETS_MM
-from rehabarm.workspace import section_points
+from rehabarm.model.workspace import section_points
+from rehabarm.report.plots import PAPER_TARGETS_MM
 
 N = 200_000  # enough for 0.2 % of the area (see the convergence test)
 

@@ -88,7 +88,7 @@ def _start_server(root: Path, port: int) -> Server:
     """``rehabarm serve`` on `port` with the tiny protocol and a database in `root`."""
     (root / "protocols").mkdir(exist_ok=True)
     (root / "protocols" / "tiny.toml").write_text(TINY_PROTOCOL, encoding="utf-8")
-    command = [sys.executable, "-c", "from rehabarm.cli import main; main()", "serve"]
+    command = [sys.executable, "-c", "from rehabarm.apps.cli import main; main()", "serve"]
     command += ["--port", str(port), "--db", f"sqlite:///{root / 'dash.db'}", "--device", "sim"]
     command += ["--protocols", str(root / "protocols")]
     with (root / "server.log").open("a") as log:
@@ -378,7 +378,7 @@ def test_device_lost_is_shown(page: Page, server: Server, tmp_path: Path, artifa
     server.wait_idle()
     subject = _subject(server, "S04")
     port = _free_port()  # a free TCP port number is as good as any for UDP here
-    command = [sys.executable, "-c", "from rehabarm.cli import main; main()", "emulate"]
+    command = [sys.executable, "-c", "from rehabarm.apps.cli import main; main()", "emulate"]
     command += ["--port", str(port)]
     with (tmp_path / "emulator.log").open("w") as log:
         emulator = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)

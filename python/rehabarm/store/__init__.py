@@ -1,9 +1,9 @@
 """The session database: subjects, setups, sessions, rounds, events and the 1 kHz samples.
 
 One schema on SQLite (a file, the default) and PostgreSQL (a clinic's server), kept by
-SQLAlchemy Core and migrated by Alembic at open (:mod:`rehabarm.migrations`). The records are
-those of :mod:`rehabarm.records`. A crash, even SIGKILL, loses at most the samples of the last
-``flush_interval_s`` (50 ms by default) and never a finished round; docs/guide/storage.md says
+SQLAlchemy Core and migrated by Alembic at open (:mod:`rehabarm.store.migrations`). The records are
+those of :mod:`rehabarm.session.records`. A crash, even SIGKILL, loses at most the samples of the
+last ``flush_interval_s`` (50 ms by default) and never a finished round; docs/guide/storage.md says
 how, and where the guarantee ends.
 
 Example

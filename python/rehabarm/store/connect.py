@@ -39,7 +39,7 @@ __all__ = [
 
 #: The database when none is given: a file in the current directory.
 DEFAULT_URL = "sqlite:///rehabarm.db"
-MIGRATIONS = Path(__file__).resolve().parents[1] / "migrations"
+MIGRATIONS = Path(__file__).resolve().parent / "migrations"
 
 Synchronous = Literal["full", "normal"]
 

@@ -16,7 +16,7 @@ import pyarrow as pa
 import sqlalchemy as sa
 
 from rehabarm.errors import InputError, StoreError
-from rehabarm.records import EventRecord, RoundRecord, SessionInfo, SideRound
+from rehabarm.session.records import EventRecord, RoundRecord, SessionInfo, SideRound
 from rehabarm.store import connect, rows
 from rehabarm.store import subjects as subjects_sql
 from rehabarm.store.samples import SampleWriter, compact_round, read_chunks

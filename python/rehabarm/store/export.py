@@ -2,7 +2,7 @@
 
 ``session.json`` holds the session's metadata, its resolved config and the protocol text;
 ``rounds.*`` has one row per round and side, ``events.*`` one per event, ``samples.*`` the
-1 kHz samples (:data:`rehabarm.records.SAMPLE_SCHEMA`). Dict-valued fields that are not
+1 kHz samples (:data:`rehabarm.session.records.SAMPLE_SCHEMA`). Dict-valued fields that are not
 flattened (a side's ``decision``, an event's ``values``) are JSON text in which non-finite
 floats are the strings "NaN", "Infinity", "-Infinity".
 """
@@ -17,8 +17,9 @@ import pyarrow as pa
 import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 
+from rehabarm.assess.indicators import INDICATOR_KEYS
 from rehabarm.errors import InputError
-from rehabarm.records import INDICATOR_KEYS, SAMPLE_SCHEMA, EventRecord, RoundRecord
+from rehabarm.session.records import SAMPLE_SCHEMA, EventRecord, RoundRecord
 from rehabarm.store.schema import to_document
 
 if TYPE_CHECKING:

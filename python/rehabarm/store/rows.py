@@ -16,7 +16,7 @@ from typing import Any
 import sqlalchemy as sa
 
 from rehabarm.errors import InputError
-from rehabarm.records import TASKS, EventRecord, RoundRecord, SessionInfo, SideRound
+from rehabarm.session.records import TASKS, EventRecord, RoundRecord, SessionInfo, SideRound
 from rehabarm.store.schema import (
     INDICATOR_COLUMNS,
     MAX_ID,

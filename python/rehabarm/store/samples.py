@@ -20,7 +20,7 @@ import pyarrow.ipc as ipc
 import sqlalchemy as sa
 
 from rehabarm.errors import InputError, StoreError
-from rehabarm.records import SAMPLE_SCHEMA
+from rehabarm.session.records import SAMPLE_SCHEMA
 from rehabarm.store.schema import sample_chunks
 
 if TYPE_CHECKING:

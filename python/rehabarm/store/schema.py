@@ -1,6 +1,6 @@
 """The tables of the session database (SQLAlchemy Core), shared by SQLite and PostgreSQL.
 
-The migrations in :mod:`rehabarm.migrations` create exactly these tables; a test compares the
+The migrations in :mod:`rehabarm.store.migrations` create exactly these tables; a test compares the
 two. Floats that are NaN are stored as NULL on both backends (SQLite has no NaN), and the
 dict-valued fields are JSON in which non-finite floats are the strings ``"NaN"``,
 ``"Infinity"`` and ``"-Infinity"`` (strict JSON, which PostgreSQL's ``jsonb`` requires).

@@ -1,0 +1,287 @@
+"""The real-time loop under Python's control (``rehabarm._core.ControlLoop``).
+
+The controller, its safety supervisor and the device run in a Rust thread; Python sends
+commands (each answered: the supervisor's state, or :class:`~rehabarm.errors.CommandRefusedError`
+with its reason), sets k and eta (ramped in), couples the handles, and collects the telemetry
+(one row a tick, the columns of :data:`rehabarm.session.records.SAMPLE_SCHEMA`).
+
+Devices: ``"sim"``, the virtual subject on the simulated robot, in-process, given each round's
+tasks in advance (``schedule``; :meth:`ControlLoop.begin_round` starts one); or
+``"udp://HOST:PORT"``, a robot's controller (or ``rehabarm emulate``) speaking the protocol of
+docs/protocol.md (:func:`parse_device` checks the address before anything starts).
+
+The supervisor's limits are the bench's (:class:`~rehabarm.model.bench.BenchLimits`,
+``setup.limits``) or tighter ones; looser ones are refused.
+
+Modes: ``"realtime"`` (the configured rate on absolute deadlines, FIFO priority where the OS
+grants it: a :class:`RuntimeWarning` says when it does not), ``"stepped"`` (as fast as
+possible, only as many ticks as :meth:`ControlLoop.advance` grants: deterministic, in step
+with the session's rounds; a grant stands for the session layer's heartbeat) and ``"free"``
+(as fast as possible until closed).
+
+Examples
+--------
+>>> from rehabarm import Setup, Subject, build_workspaces
+>>> spaces = build_workspaces(Subject(height_mm=1765), Setup(), samples=100_000, seed=0)
+>>> with ControlLoop(spaces, Setup(), k=0.05, eta=400.0, mode="stepped") as loop:
+...     _ = loop.advance(1)                       # a first sample, then arm and start
+...     loop.command("arm"), loop.command("start")
+...     rows = loop.advance(500)                  # half a second of the loop
+('ready', 'running')
+>>> len(rows["t_s"])
+500
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from rehabarm import _core
+from rehabarm.control.devices import parse_device
+from rehabarm.control.tasks import core_bench
+from rehabarm.errors import InputError
+from rehabarm.model.bench import BenchLimits, Setup
+from rehabarm.model.subject import SIDES
+from rehabarm.model.workspace import Workspace
+
+__all__ = ["ControlLoop", "LoopReport"]
+
+Mode = Literal["realtime", "stepped", "free"]
+Task = tuple[str, list[list[float]], float, float]
+
+
+@dataclass(frozen=True)
+class LoopReport:
+    """What the loop reports when it ends.
+
+    Periods are tick-to-tick in real time (tick durations otherwise); lateness is how late
+    each wake-up from the sleep came, cyclictest's measure.
+    """
+
+    ticks: int
+    dropped: int  #: telemetry samples dropped (real time, ring full)
+    period_median_s: float
+    period_p99_s: float
+    period_max_s: float
+    overruns: int  #: periods over 1.5 times the nominal one
+    lateness_median_s: float
+    lateness_p99_s: float
+    lateness_max_s: float
+    realtime_priority: bool
+    realtime_reason: str
+    memory_locked: bool
+    refused: str  #: the last command refused, if any
+
+    @classmethod
+    def from_core(cls, r: Mapping[str, Any]) -> LoopReport:
+        p, lat = r["periods"], r["lateness"]
+        return cls(
+            ticks=int(r["ticks"]),
+            dropped=int(r["dropped"]),
+            period_median_s=p["median_s"],
+            period_p99_s=p["p99_s"],
+            period_max_s=p["max_s"],
+            overruns=int(p["overruns"]),
+            lateness_median_s=lat["median_s"],
+            lateness_p99_s=lat["p99_s"],
+            lateness_max_s=lat["max_s"],
+            realtime_priority=bool(r["realtime_priority"]),
+            realtime_reason=str(r["realtime_reason"]),
+            memory_locked=bool(r["memory_locked"]),
+            refused=str(r["refused"]),
+        )
+
+
+def _side_index(side: str) -> int:
+    if side not in SIDES:
+        raise InputError(f"side {side!r}: expected 'left' or 'right'")
+    return SIDES.index(side)
+
+
+def _pair(value: float | Sequence[float] | Mapping[str, float], name: str) -> list[float]:
+    if isinstance(value, Mapping):
+        return [float(value[s]) for s in SIDES]
+    if isinstance(value, Sequence):
+        if len(value) != 2:
+            raise InputError(f"{name}: expected one value or one per side, got {len(value)}")
+        return [float(v) for v in value]
+    return [float(value), float(value)]
+
+
+class ControlLoop:
+    """The loop thread of the core on a bench's workspaces (module docstring).
+
+    Parameters
+    ----------
+    workspaces : mapping side -> Workspace
+        Each handle's field boundary.
+    k, eta : float or one per side
+        Initial difficulty level [(m/s)/N] and field eta [1/m^2].
+    device : "sim" or "udp://HOST:PORT"
+    schedule : list of (left task, right task), optional
+        The simulated subject's task of each round (:func:`rehabarm.control.tasks.task_tuple`).
+    start_m : (2, 3) array, optional
+        Where the simulated handles start (default: each workspace's reference point).
+    limits : BenchLimits, optional
+        The supervisor's limits (default ``setup.limits``, the robot's own); each at most the
+        robot's, or :class:`~rehabarm.errors.ConfigError`. The hard wall is each workspace
+        grown by its ``wall_margin_mm``.
+    coupling : (stiffness N/m, damping N s/m, max force N)
+        The mirror coupling's spring-damper.
+    effort_n : float, optional
+        The simulated subject's comfortable effort F_c [N], healthy (its Fugl-Meyer score
+        scales it); default the calibrated one (docs/guide/simulation.md).
+    """
+
+    def __init__(
+        self,
+        workspaces: Mapping[str, Workspace],
+        setup: Setup,
+        *,
+        k: float | Sequence[float] | Mapping[str, float] = 0.08,
+        eta: float | Sequence[float] | Mapping[str, float] = 400.0,
+        device: str = "sim",
+        mode: Mode = "realtime",
+        schedule: Sequence[tuple[Task, Task]] = (),
+        start_m: NDArray[np.float64] | None = None,
+        fm_ue: float | Sequence[float] | Mapping[str, float] = 66.0,
+        seed: int = 0,
+        rate_hz: float = 1000.0,
+        mass_kg: float = 0.5,
+        d0_m: float = 0.1,
+        gain_nm: float = 1.0,
+        ramp_s: float = 0.1,
+        limits: BenchLimits | None = None,
+        coupling: tuple[float, float, float] = (200.0, 20.0, 15.0),
+        udp_local: str = "127.0.0.1:0",
+        realtime_priority: bool = True,
+        lock_memory: bool = False,
+        effort_n: float | None = None,
+    ) -> None:
+        kind, peer = parse_device(device)
+        robot = setup.limits
+        if limits is not None:  # at most the robot's own
+            robot.tightened(limits.model_dump(), "ControlLoop", "limits.")
+        chosen = robot if limits is None else limits
+        bench = core_bench(workspaces, setup, chosen.wall_margin_mm)
+        if start_m is None:
+            start = [[*bench["references"][h], setup.plane_z_m] for h in range(2)]
+        else:
+            start = np.asarray(start_m, dtype=float).reshape(2, 3).tolist()
+        self.limits = chosen
+        for side_k in _pair(k, "k"):
+            self._check_k(side_k)
+        self.mode = mode
+        self.rate_hz = float(rate_hz)
+        self._asked_priority = bool(realtime_priority)
+        self._loop = _core.ControlLoop(
+            bench["boundaries"],
+            bench["references"],
+            bench["walls"],
+            bench["travel_m"],
+            start,
+            _pair(k, "k"),
+            _pair(eta, "eta"),
+            chosen.core(),
+            device=kind,
+            udp_local=udp_local,
+            udp_peer=peer or "127.0.0.1:9",
+            schedule=list(schedule),
+            fm_ue=_pair(fm_ue, "fm_ue"),
+            seed=int(seed),
+            mode=mode,
+            rate_hz=float(rate_hz),
+            mass_kg=float(mass_kg),
+            d0_m=float(d0_m),
+            gain_nm=float(gain_nm),
+            ramp_s=float(ramp_s),
+            coupling=[float(c) for c in coupling],
+            realtime_priority=realtime_priority,
+            lock_memory=lock_memory,
+            effort_n=None if effort_n is None else float(effort_n),
+        )
+        self.report_: LoopReport | None = None
+
+    def command(self, name: str) -> str:
+        """arm, start, pause, resume, stop, reset, estop or status; returns the state after it.
+
+        A refusal raises :class:`~rehabarm.errors.CommandRefusedError` naming the check that
+        fails. A reset leaves the robot holding (idle): motion needs an arm and a start.
+        """
+        return self._loop.command(name)
+
+    def command_timed(self, name: str) -> tuple[str, float]:
+        """As :meth:`command`, with the time it took effect on the loop's clock [s]."""
+        state, time_s = self._loop.command_timed(name)
+        return str(state), float(time_s)
+
+    def set_levels(self, side: str, k: float, eta: float) -> str:
+        """New k [(m/s)/N] and eta [1/m^2] for a side, ramped in over the ramp time; k at
+        most the limits' ``max_k``."""
+        index = _side_index(side)
+        self._check_k(k)
+        return self._loop.set_levels(index, float(k), float(eta))
+
+    def _check_k(self, k: float) -> None:
+        if not (0.0 <= k <= self.limits.max_k):  # also refuses NaN
+            raise InputError(
+                f"k = {k!r}: expected 0 <= k <= {self.limits.max_k:g} (m/s)/N, the robot's "
+                "limits.max_k"
+            )
+
+    def set_coupling(self, leader: str | None) -> str:
+        """Mirror-couple with `leader` ("left"/"right") leading, or uncouple (None); ramped."""
+        return self._loop.set_coupling(None if leader is None else _side_index(leader))
+
+    def begin_round(self, index: int) -> str:
+        """Round `index` starts now (the simulated subject takes its scheduled tasks)."""
+        return self._loop.begin_round(int(index))
+
+    def heartbeat(self) -> None:
+        """The session layer is alive (real time: at least every session timeout)."""
+        self._loop.heartbeat()
+
+    def advance(self, ticks: int) -> dict[str, NDArray[Any]]:
+        """Stepped mode: run `ticks` ticks; their telemetry, one array per column."""
+        if not (isinstance(ticks, int | np.integer) and ticks >= 0):
+            raise InputError(f"ticks = {ticks!r}: expected an integer >= 0")
+        return self._loop.advance(int(ticks))
+
+    def drain(self) -> dict[str, NDArray[Any]]:
+        """The telemetry that has arrived since the last call (real time, free)."""
+        return self._loop.drain()
+
+    def faults(self) -> list[dict[str, Any]]:
+        """The faults raised since the last call (time_s, cause, side and values)."""
+        return list(self._loop.faults())
+
+    @property
+    def finished(self) -> bool:
+        return bool(self._loop.finished)
+
+    def close(self) -> LoopReport | None:
+        """End the loop (the device is left holding); its report (also in ``report_``)."""
+        raw = self._loop.close()
+        if raw is not None:
+            self.report_ = LoopReport.from_core(raw)
+            refused = self._asked_priority and not self.report_.realtime_priority
+            if self.mode == "realtime" and refused:
+                warnings.warn(
+                    "the loop ran without real-time priority "
+                    f"({self.report_.realtime_reason}): its timing is the OS's best effort",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
+        return self.report_
+
+    def __enter__(self) -> ControlLoop:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

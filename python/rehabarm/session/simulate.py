@@ -1,0 +1,190 @@
+"""Simulated sessions: the virtual subject on the simulated robot (``crates/rehabarm-sim``).
+
+The loop, the controller, the safety supervisor and the virtual subject all run in Rust,
+without the GIL, as fast as possible (``rehabarm._core.simulate``); this module builds their
+inputs from a subject, a setup and its workspaces, and writes the samples in the CSV format
+that ``rehabarm indicators`` and ``rehabarm calibrate`` read.
+
+Rounds, with the paper's targets (left [-400, 200] and [-230, 50] mm, right mirrored):
+
+* ``task="reach"``: target-to-target reaches, alternating direction, each of the desired
+  duration, then a rest of ``rest_s`` for the hand to settle;
+* ``task="trace"``: one tour of the workspace boundary per round, ``trace_inset_mm`` inside it
+  (the subject's habit of staying clear of the edge), left anticlockwise as seen from above,
+  right mirrored, at ``trace_speed_mm_s``.
+
+The hard wall of the supervisor is the workspace boundary grown by the bench's
+``limits.wall_margin_mm`` (:func:`rehabarm.control.tasks.core_bench`).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from rehabarm import _core
+from rehabarm.control.tasks import core_bench, task_tuple, trace_path
+from rehabarm.errors import InputError
+from rehabarm.model.bench import Setup
+from rehabarm.model.subject import SIDES, Subject
+from rehabarm.model.workspace import Workspace, build_workspaces
+from rehabarm.session.protocol import PAPER_TARGETS_LEFT_MM
+
+__all__ = ["CSV_COLUMNS", "SimResult", "simulate"]
+
+#: The columns of ``rehabarm simulate``'s CSV, in order.
+CSV_COLUMNS = (
+    "round",
+    "side",
+    "t_s",
+    "x_mm",
+    "y_mm",
+    "fx_human_n",
+    "fy_human_n",
+    "fx_rep_n",
+    "fy_rep_n",
+)
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """The samples of a simulated run (SI units; per handle axis 1 is left, right)."""
+
+    round: NDArray[np.uint32]  #: (N,)
+    t_s: NDArray[np.float64]  #: (N,) time since the round's start
+    position_m: NDArray[np.float64]  #: (N, 2 handles, 2)
+    force_human_n: NDArray[np.float64]  #: (N, 2, 2)
+    force_rep_n: NDArray[np.float64]  #: (N, 2, 2)
+    inside: NDArray[np.bool_]  #: (N, 2)
+    simulated_s: float
+    sim_wall_s: float
+
+    @property
+    def rounds(self) -> int:
+        return int(self.round.max()) + 1 if len(self.round) else 0
+
+    def write_csv(self, path: str | Path) -> None:
+        """Write the samples as ``round,side,t_s,x_mm,y_mm,fx_human_n,...`` rows, both sides
+        (all left rows, then all right rows).
+
+        Values are rounded as ``numpy.round`` rounds them, to well below what a sensor
+        resolves (1 us, 0.1 um, 10 uN: shorter text), and written in fixed point by the core
+        (``rehabarm._core.write_samples_csv``): each reads back to its rounded value exactly.
+        A 40-round session's 240,000 rows take a few tens of milliseconds.
+        """
+        _core.write_samples_csv(
+            os.fspath(path),
+            ",".join(CSV_COLUMNS),
+            SIDES,
+            np.asarray(self.round, dtype=np.int64),
+            np.asarray(self.t_s, dtype=np.float64),
+            np.asarray(self.position_m, dtype=np.float64),
+            np.asarray(self.force_human_n, dtype=np.float64),
+            np.asarray(self.force_rep_n, dtype=np.float64),
+        )
+
+
+def simulate(
+    subject: Subject,
+    setup: Setup,
+    *,
+    task: Literal["reach", "trace"] = "reach",
+    rounds: int = 10,
+    k: float = 0.08,
+    eta: float = 530.0,
+    seed: int = 0,
+    duration_s: float = 2.5,
+    rest_s: float = 0.5,
+    trace_inset_mm: float = 20.0,
+    trace_speed_mm_s: float = 100.0,
+    fm_ue: float | Mapping[str, float] = 66.0,
+    workspaces: Mapping[str, Workspace] | None = None,
+    samples: int = 200_000,
+) -> SimResult:
+    """Simulate `rounds` rounds of `task` at fixed k and eta (module docstring).
+
+    Parameters
+    ----------
+    fm_ue : float or {"left": ..., "right": ...}
+        Fugl-Meyer upper-extremity score of the virtual subject (66: healthy).
+    setup : Setup
+        The bench, the simulated robot's limits (``setup.limits``) among it: k at most its
+        ``max_k``, the hard wall its ``wall_margin_mm`` beyond each workspace.
+    workspaces : mapping side -> Workspace, optional
+        Built from `subject` and `setup` (with `samples`) when not given.
+    """
+    if task not in ("reach", "trace"):
+        raise InputError(f"task = {task!r}: expected 'reach' or 'trace'")
+    if not (isinstance(rounds, int) and 1 <= rounds <= 10_000):
+        raise InputError(f"rounds = {rounds!r}: expected an integer in [1, 10000]")
+    for name, value, lo, hi in [
+        ("k", k, 0.0, setup.limits.max_k),
+        ("eta", eta, 1.0, 1e5),
+        ("duration_s", duration_s, 0.1, 60.0),
+        ("rest_s", rest_s, 0.0, 60.0),
+        ("trace_speed_mm_s", trace_speed_mm_s, 1.0, 1000.0),
+        ("trace_inset_mm", trace_inset_mm, 0.0, 200.0),
+    ]:
+        if not (np.isfinite(value) and lo <= value <= hi):
+            raise InputError(f"{name} = {value!r}: expected {lo:g} <= {name} <= {hi:g}")
+    scores = fm_ue if isinstance(fm_ue, Mapping) else {s: float(fm_ue) for s in SIDES}
+    spaces = (
+        dict(workspaces)
+        if workspaces is not None
+        else build_workspaces(subject, setup, samples=samples, seed=seed)
+    )
+    start = []
+    tasks: dict[str, list[tuple]] = {s: [] for s in SIDES}
+    durations: list[float] = []
+    for side in SIDES:
+        mirror = np.array([1.0 if side == "left" else -1.0, 1.0])
+        a, b = (np.asarray(p) * mirror * 1e-3 for p in PAPER_TARGETS_LEFT_MM)
+        if task == "reach":
+            first = a
+            for r in range(rounds):
+                frm, to = (a, b) if r % 2 == 0 else (b, a)
+                tasks[side].append(task_tuple("reach", np.array([frm, to]), duration_s, 0.0))
+        else:
+            path = trace_path(spaces[side], trace_inset_mm * 1e-3, clockwise=(side == "right"))
+            first = path[0]
+            for _ in range(rounds):
+                tasks[side].append(task_tuple("trace", path, trace_speed_mm_s * 1e-3, 0.2))
+        start.append([float(first[0]), float(first[1]), setup.plane_z_m])
+    for r in range(rounds):
+        if task == "reach":
+            durations.append(duration_s + rest_s)
+        else:
+            length = max(len(tasks[s][r][1]) for s in SIDES) * 0.01  # segments of 10 mm
+            durations.append(0.2 + length / (trace_speed_mm_s * 1e-3) + rest_s)
+    bench = core_bench(spaces, setup, setup.limits.wall_margin_mm)
+    out: dict[str, Any] = _core.simulate(
+        bench["boundaries"],
+        bench["references"],
+        bench["walls"],
+        bench["travel_m"],
+        start,
+        tasks["left"],
+        tasks["right"],
+        durations,
+        [k, k],
+        [eta, eta],
+        [scores["left"], scores["right"]],
+        seed,
+        setup.limits.core(),
+    )
+    return SimResult(
+        round=np.asarray(out["round"]),
+        t_s=np.asarray(out["t_s"]),
+        position_m=np.asarray(out["position_m"]),
+        force_human_n=np.asarray(out["force_human_n"]),
+        force_rep_n=np.asarray(out["force_rep_n"]),
+        inside=np.asarray(out["inside"]),
+        simulated_s=float(out["simulated_s"]),
+        sim_wall_s=float(out["sim_wall_s"]),
+    )
