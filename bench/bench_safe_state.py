@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from rehabarm import Setup, Subject, build_workspaces
+from rehabarm.control.devices import UdpDevice
 from rehabarm.control.loop import ControlLoop
 from rehabarm.errors import CommandRefusedError
 
@@ -45,6 +46,11 @@ FAULT, RUNNING = 4, 2
 
 def figures(values: list[float]) -> str:
     return f"median {statistics.median(values):.2f}, max {max(values):.2f}"
+
+
+def udp(port: int) -> UdpDevice:
+    """The emulator on this machine at `port`."""
+    return UdpDevice(f"udp://127.0.0.1:{port}")
 
 
 def free_udp_port() -> int:
@@ -137,7 +143,7 @@ def emulator_faults(spaces: dict, setup: Setup, reps: int) -> None:
             port = free_udp_port()
             proc = emulator(port, *options)
             try:
-                with ControlLoop(spaces, setup, device=f"udp://127.0.0.1:{port}") as loop:
+                with ControlLoop(spaces, setup, k=0.08, device=udp(port)) as loop:
                     time.sleep(0.1)
                     run_until_running(loop)
                     parts, faults = [], []
@@ -221,7 +227,7 @@ def main() -> None:
     setup = Setup()
     spaces = build_workspaces(Subject(height_mm=1765), setup, samples=100_000, seed=0)
     print(f"safe state from Python: {args.reps} repetitions, the loop in real time at 1 kHz")
-    with ControlLoop(spaces, setup, k=0.05, eta=530.0, device="sim") as loop:
+    with ControlLoop(spaces, setup, k=0.05, eta=530.0) as loop:
         ticks, wall = software_estops(loop, args.reps, rng)
     print(
         f"software e-stop, simulated robot: ticks from its effect to the safe state "
@@ -230,9 +236,7 @@ def main() -> None:
     port = free_udp_port()
     proc = emulator(port)
     try:
-        with ControlLoop(
-            spaces, setup, k=0.05, eta=530.0, device=f"udp://127.0.0.1:{port}"
-        ) as loop:
+        with ControlLoop(spaces, setup, k=0.05, eta=530.0, device=udp(port)) as loop:
             time.sleep(0.1)
             ticks, wall = software_estops(loop, args.reps, rng)
     finally:

@@ -19,9 +19,10 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from rehabarm import Setup, Subject, build_workspaces
+from rehabarm.control.devices import SimDevice, VirtualSubject
 from rehabarm.report import analysis
 from rehabarm.session.protocol import read_protocol
-from rehabarm.session.runner import SessionRunner
+from rehabarm.session.runner import RunOptions, SessionRunner
 
 HEIGHTS_MM = (1750.0, 1780.0)
 ETA0 = {"left": 530.0, "right": 560.0}  # the paper's result of experiment 1
@@ -33,12 +34,11 @@ def learned_k(args: tuple[float, float, int]) -> dict[str, list[float]]:
     subject = Subject(height_mm=height_mm)
     spaces = build_workspaces(subject, Setup(), samples=1_000_000, seed=0)
     result = SessionRunner(
-        read_protocol("experiment2").protocol,
+        read_protocol("experiment2"),
         subject,
+        device=SimDevice(VirtualSubject(effort_n=effort_n, seed=seed)),
         workspaces=spaces,
-        seed=seed,
-        eta0=ETA0,
-        effort_n=effort_n,
+        options=RunOptions(seed=seed, eta0=ETA0),
     ).run()
     return analysis.k_per_level(result.rounds)
 

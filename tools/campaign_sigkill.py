@@ -18,6 +18,7 @@ the log). A PostgreSQL server is started for the run (``tests/pg.py``).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import random
 import signal
@@ -27,6 +28,7 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 LIMIT_MS = 100.0  #: what a crash may lose (DESIGN.md, "Data")
@@ -45,27 +47,30 @@ rest_s = 0.1
 
 
 def child(url: str, log_path: str, protocol_path: str) -> None:
-    """Run ``rehabarm session run`` with the runner paced in real time and its callbacks
-    logged (the command line has no option for either; the runner has both)."""
+    """Run ``rehabarm session run`` with the runner paced in real time and its events logged
+    (the command line has no option for either; the runner has both)."""
     import rehabarm.session.runner as session_module
     from rehabarm.apps.cli import main
+    from rehabarm.session.events import RoundFinished, RoundStarted, SamplesArrived, SessionEvent
 
     log = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
 
     def say(line: str) -> None:
         os.write(log, f"{line} {time.monotonic():.6f}\n".encode())
 
-    def live(kind: str, data: object) -> None:
-        if kind == "samples" and data["round"] is not None:  # type: ignore[index]
-            t = data["t_s"]  # type: ignore[index]
-            say(f"samples {data['round']} {t[0]:.6f} {t[-1]:.6f} {len(t)}")  # type: ignore[index]
-        elif kind == "state":
-            say(f"state {data['round']}")  # type: ignore[index]
+    def listen(event: SessionEvent) -> None:
+        if isinstance(event, SamplesArrived) and event.round is not None:
+            t = event.columns["t_s"]
+            say(f"samples {event.round} {t[0]:.6f} {t[-1]:.6f} {len(t)}")
+        elif isinstance(event, RoundStarted):
+            say(f"state {event.round}")
+        elif isinstance(event, RoundFinished):
+            say(f"done {event.done}")
 
     class Logged(session_module.SessionRunner):
-        def __init__(self, *args: object, **kwargs: object) -> None:
-            kwargs.update(realtime=True, live=live, progress=lambda done, _: say(f"done {done}"))
-            super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+        def __init__(self, *args: Any, **kwargs: Any) -> None:
+            kwargs["options"] = dataclasses.replace(kwargs["options"], realtime=True)
+            super().__init__(*args, listener=listen, **kwargs)
 
     session_module.SessionRunner = Logged  # type: ignore[misc]
     say("start")

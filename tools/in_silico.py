@@ -39,7 +39,7 @@ from rehabarm.model.subject import SIDES
 from rehabarm.report import analysis
 from rehabarm.session.protocol import read_protocol
 from rehabarm.session.records import RoundRecord
-from rehabarm.session.runner import SessionRunner
+from rehabarm.session.runner import RunOptions, SessionRunner
 
 
 def experiments(args: tuple[float, int, float | None]) -> tuple[dict, list[RoundRecord]]:
@@ -55,13 +55,12 @@ def experiments(args: tuple[float, int, float | None]) -> tuple[dict, list[Round
             for p in protocol.phases
         ]
         protocol = protocol.model_copy(update={"phases": phases})
-    first = SessionRunner(protocol, subject, workspaces=spaces, seed=seed).run()
+    first = SessionRunner(protocol, subject, workspaces=spaces, options=RunOptions(seed=seed)).run()
     second = SessionRunner(
-        read_protocol("experiment2").protocol,
+        read_protocol("experiment2"),
         subject,
         workspaces=spaces,
-        seed=seed,
-        eta0=first.eta_final,
+        options=RunOptions(seed=seed, eta0=first.eta_final),
     ).run()
     return analysis.eta_convergence(first.rounds), second.rounds
 

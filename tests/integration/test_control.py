@@ -22,8 +22,9 @@ import pytest
 
 from emulator import start_emulator, stop_emulator
 from rehabarm import Setup, Subject, build_workspaces
-from rehabarm.control.devices import parse_device
+from rehabarm.control.devices import SimDevice, UdpDevice, VirtualSubject, parse_device
 from rehabarm.control.loop import ControlLoop, LoopReport
+from rehabarm.control.settings import FieldSettings
 from rehabarm.control.tasks import task_tuple
 from rehabarm.errors import CommandRefusedError, InputError
 from rehabarm.model.subject import SIDES
@@ -88,8 +89,7 @@ def test_stepped_loop_is_simulate_bit_for_bit(spaces: dict) -> None:
         mode="stepped",
         schedule=schedule,
         start_m=np.array(start),
-        fm_ue=fm_ue,
-        seed=5,
+        device=SimDevice(VirtualSubject(fm_ue=fm_ue, seed=5)),
     ) as loop:
         started(loop)
         for r in range(rounds):
@@ -145,7 +145,9 @@ def test_commands_answer_with_the_state_and_refuse_with_the_reason(spaces: dict)
 
 def test_set_levels_ramps_k_in_the_telemetry(spaces: dict) -> None:
     ramp_s = 0.1
-    with ControlLoop(spaces, Setup(), k=0.08, eta=400.0, mode="stepped", ramp_s=ramp_s) as loop:
+    with ControlLoop(
+        spaces, Setup(), k=0.08, eta=400.0, mode="stepped", field=FieldSettings(ramp_s=ramp_s)
+    ) as loop:
         started(loop)
         loop.advance(10)
         assert loop.set_levels("left", 0.02, 450.0) == "running"
@@ -173,7 +175,7 @@ def test_a_long_advance_releases_the_gil(spaces: dict) -> None:
             gaps["n"] += 1
             last = now
 
-    with ControlLoop(spaces, Setup(), mode="stepped") as loop:
+    with ControlLoop(spaces, Setup(), k=0.08, mode="stepped") as loop:
         started(loop)
         thread = threading.Thread(target=spin)
         thread.start()
@@ -200,7 +202,8 @@ def test_over_udp_with_the_emulator_then_a_lost_link(spaces: dict) -> None:
         loop = ControlLoop(
             spaces,
             setup,
-            device=f"udp://localhost:{port}",
+            k=0.08,
+            device=UdpDevice(f"udp://localhost:{port}"),
             mode="realtime",
             realtime_priority=False,
         )
@@ -250,10 +253,12 @@ def test_over_udp_with_the_emulator_then_a_lost_link(spaces: dict) -> None:
 
 
 def test_parse_device() -> None:
-    assert parse_device("sim") == ("sim", "")
-    assert parse_device("udp://localhost:9870") == ("udp", "127.0.0.1:9870")
-    assert parse_device("udp://10.0.0.2:1") == ("udp", "10.0.0.2:1")
-    assert parse_device("udp://10.0.0.2:65535") == ("udp", "10.0.0.2:65535")
+    assert parse_device("sim") == SimDevice(VirtualSubject())
+    impaired = VirtualSubject(fm_ue={"left": 66.0, "right": 30.0}, seed=4)
+    assert parse_device("sim", impaired).subject is impaired
+    assert parse_device("udp://localhost:9870").peer == "127.0.0.1:9870"
+    assert parse_device("udp://10.0.0.2:1").peer == "10.0.0.2:1"
+    assert parse_device("udp://10.0.0.2:65535") == UdpDevice("udp://10.0.0.2:65535")
     for bad in ("udp://host", "tcp://127.0.0.1:1", "simulator", "udp://127.0.0.1:1/x", ""):
         with pytest.raises(InputError, match="expected 'sim' or 'udp://HOST:PORT'"):
             parse_device(bad)
@@ -280,8 +285,9 @@ def udp_fault(spaces: dict, *clock: str, run_s: float = 2.0) -> dict | None:
     with contextlib.ExitStack() as stack:
         stack.callback(stop_emulator, proc)
         loop = ControlLoop(
-            spaces, LENIENT, device=f"udp://127.0.0.1:{port}", realtime_priority=False
-        )
+            spaces, LENIENT, k=0.08, device=UdpDevice(f"udp://127.0.0.1:{port}"),
+            realtime_priority=False,
+        )  # fmt: skip
         stack.callback(loop.close)
         deadline = time.monotonic() + 3.0
         while True:
@@ -342,8 +348,7 @@ def mirror_error_m(coupled: bool, spaces: dict) -> float:
         mode="stepped",
         schedule=schedule,
         start_m=np.array(start),
-        fm_ue={"left": 66.0, "right": 20.0},
-        seed=11,
+        device=SimDevice(VirtualSubject(fm_ue={"left": 66.0, "right": 20.0}, seed=11)),
     ) as loop:
         started(loop)
         if coupled:
@@ -370,7 +375,7 @@ def test_the_coupling_brings_the_impaired_side_to_the_mirror_image(spaces: dict)
 
 
 def test_a_leader_change_is_refused_while_coupled(spaces: dict) -> None:
-    with ControlLoop(spaces, Setup(), mode="stepped", ramp_s=0.1) as loop:
+    with ControlLoop(spaces, Setup(), k=0.08, mode="stepped") as loop:
         started(loop)
         assert loop.set_coupling("left") == "running"
         loop.advance(50)
@@ -389,7 +394,7 @@ CHILD = textwrap.dedent(
     from rehabarm.control.loop import ControlLoop
 
     spaces = build_workspaces(Subject(height_mm=1765), Setup(), samples=20_000, seed=0)
-    loop = ControlLoop(spaces, Setup(), mode="realtime")
+    loop = ControlLoop(spaces, Setup(), k=0.08, mode="realtime")
     time.sleep(0.1)
     with pytest.warns(RuntimeWarning, match="without real-time priority"):
         report = loop.close()
@@ -455,7 +460,7 @@ def test_a_loop_dropped_without_close_ends_its_thread(spaces: dict, mode: str) -
         return loop_threads()
 
     before = loop_threads()
-    loop = ControlLoop(spaces, Setup(), mode=mode, realtime_priority=False)
+    loop = ControlLoop(spaces, Setup(), k=0.08, mode=mode, realtime_priority=False)
     assert settle(before + 1) == before + 1
     del loop
     gc.collect()

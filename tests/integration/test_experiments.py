@@ -15,7 +15,7 @@ import pytest
 from rehabarm import Setup, Subject, build_workspaces
 from rehabarm.report import analysis
 from rehabarm.session.protocol import read_protocol
-from rehabarm.session.runner import SessionRunner
+from rehabarm.session.runner import RunOptions, SessionRunner
 
 pytestmark = pytest.mark.slow
 
@@ -25,14 +25,16 @@ def sessions(request):
     subject = Subject(height_mm=request.param)
     spaces = build_workspaces(subject, Setup(), samples=1_000_000, seed=0)
     first = SessionRunner(
-        read_protocol("experiment1").protocol, subject, workspaces=spaces, seed=0
+        read_protocol("experiment1").protocol,
+        subject,
+        workspaces=spaces,
+        options=RunOptions(seed=0),
     ).run()
     second = SessionRunner(
         read_protocol("experiment2").protocol,
         subject,
         workspaces=spaces,
-        seed=0,
-        eta0=first.eta_final,
+        options=RunOptions(seed=0, eta0=first.eta_final),
     ).run()
     return subject, spaces, first, second
 
@@ -105,7 +107,10 @@ def test_every_round_stays_inside_the_hard_wall_and_finishes(sessions):
 def test_same_seed_same_session(sessions):
     subject, spaces, first, _ = sessions
     again = SessionRunner(
-        read_protocol("experiment1").protocol, subject, workspaces=spaces, seed=0
+        read_protocol("experiment1").protocol,
+        subject,
+        workspaces=spaces,
+        options=RunOptions(seed=0),
     ).run()
     assert json.dumps([r.to_dict() for r in again.rounds]) == json.dumps(
         [r.to_dict() for r in first.rounds]

@@ -4,7 +4,7 @@ the loop exists included, latches (rehabarm.session.recovery).
 
 The robot is ``rehabarm emulate`` over UDP, its e-stop input pressed (``--estop AT FOR``) or its
 link cut (``--silence AT FOR``) for a while, or the simulator in real time. The truth is the
-supervisor's own telemetry (its state every tick, told to the runner's live callback), the
+supervisor's own telemetry (its state every tick, told to the runner's listener), the
 answers to the operator's commands and the stored rounds and events.
 """
 
@@ -22,9 +22,11 @@ import pytest
 
 from emulator import start_emulator, stop_emulator
 from rehabarm import Setup, Subject, build_workspaces
+from rehabarm.control.devices import UdpDevice
 from rehabarm.errors import CommandRefusedError, SessionError
+from rehabarm.session.events import EventRecorded, RoundFinished, SamplesArrived, SessionEvent
 from rehabarm.session.protocol import Protocol
-from rehabarm.session.runner import SessionResult, SessionRunner
+from rehabarm.session.runner import RunOptions, SessionResult, SessionRunner
 from rehabarm.store import open_store
 
 IDLE, READY, RUNNING, PAUSED, FAULT = range(5)
@@ -56,33 +58,38 @@ def spaces(subject: Subject) -> dict:
 
 
 class Watched:
-    """A runner in its own thread, the supervisor's state of every tick it told, its events,
-    and its result (or the SessionError that ended it); `also` is told what the runner tells."""
+    """A runner in its own thread (storing in `store`, if given), the supervisor's state of
+    every tick it told, its events, and its result (or the SessionError that ended it); `also`
+    is told what the runner tells."""
 
-    def __init__(self, runner: SessionRunner, also: Callable[[str, Any], None] | None) -> None:
+    def __init__(
+        self, runner: SessionRunner, also: Callable[[SessionEvent], None] | None, store: Any
+    ) -> None:
         self.runner = runner
+        self.store = store
         self.states: list[tuple[float, int]] = []  #: (loop time, state) of every tick
         self.rounds: dict[int, float] = {}  #: each round's last tick told (loop time)
         self.events: list[Any] = []
         self.result: SessionResult | None = None
         self.error: SessionError | None = None
         self.also = also
-        runner.live = self._live
+        runner.listener = self._listen
         self.thread = threading.Thread(target=self._run, daemon=True)
 
-    def _live(self, kind: str, data: Any) -> None:
-        if kind == "samples":
-            self.states += zip(data["t_s"].tolist(), data["state"].tolist(), strict=True)
-            if data["round"] is not None:
-                self.rounds[data["round"]] = float(data["t_s"][-1])
-        elif kind == "event":
-            self.events.append(data)
+    def _listen(self, event: SessionEvent) -> None:
+        if isinstance(event, SamplesArrived):
+            t, state = event.columns["t_s"], event.columns["state"]
+            self.states += zip(t.tolist(), state.tolist(), strict=True)
+            if event.round is not None:
+                self.rounds[event.round] = float(t[-1])
+        elif isinstance(event, EventRecorded):
+            self.events.append(event.event)
         if self.also is not None:
-            self.also(kind, data)
+            self.also(event)
 
     def _run(self) -> None:
         try:
-            self.result = self.runner.run()
+            self.result = self.runner.run(self.store)
         except SessionError as exc:
             self.error = exc
             self.result = exc.result  # type: ignore[attr-defined]
@@ -105,9 +112,9 @@ class Watched:
 
 @contextmanager
 def watched(
-    runner: SessionRunner, also: Callable[[str, Any], None] | None = None
+    runner: SessionRunner, also: Callable[[SessionEvent], None] | None = None, store: Any = None
 ) -> Iterator[Watched]:
-    w = Watched(runner, also)
+    w = Watched(runner, also, store)
     w.thread.start()
     try:
         yield w
@@ -156,10 +163,14 @@ def test_a_reset_while_the_estop_is_pressed_is_refused_and_a_reset_holds_until_r
     url = f"sqlite:///{tmp_path / 'estop.db'}"
     with emulator("--estop", "2.0", "2.0") as port, open_store(url) as store:
         runner = SessionRunner(
-            reaches(3), subject, EMULATED, device=f"udp://127.0.0.1:{port}", store=store,
-            workspaces=spaces, operator=True,
-        )  # fmt: skip
-        with watched(runner) as w:
+            reaches(3),
+            subject,
+            EMULATED,
+            workspaces=spaces,
+            device=UdpDevice(f"udp://127.0.0.1:{port}"),
+            options=RunOptions(operator=True),
+        )
+        with watched(runner, store=store) as w:
             w.until(lambda: w.state() == FAULT)
             reset_s, refused = reset_when_released(runner)
             assert refused >= 5  # pressed for 2 s: refused at once, again and again
@@ -196,7 +207,11 @@ def test_without_an_operator_a_fault_on_a_robot_ends_the_session(
     after the fault."""
     with emulator("--silence", "1.5", "0.3") as port:
         runner = SessionRunner(
-            reaches(3), subject, EMULATED, device=f"udp://127.0.0.1:{port}", workspaces=spaces
+            reaches(3),
+            subject,
+            EMULATED,
+            workspaces=spaces,
+            device=UdpDevice(f"udp://127.0.0.1:{port}"),
         )
         with watched(runner) as w:
             w.thread.join(30.0)
@@ -220,9 +235,13 @@ def test_auto_retry_on_a_robot_resets_by_itself_and_holds_until_the_operator_res
     resume: motion never restarts by itself on a robot."""
     with emulator("--silence", "1.5", "0.3") as port:
         runner = SessionRunner(
-            reaches(3, auto_retry=["DeviceLinkLost"]), subject, EMULATED,
-            device=f"udp://127.0.0.1:{port}", workspaces=spaces, operator=True,
-        )  # fmt: skip
+            reaches(3, auto_retry=["DeviceLinkLost"]),
+            subject,
+            EMULATED,
+            workspaces=spaces,
+            device=UdpDevice(f"udp://127.0.0.1:{port}"),
+            options=RunOptions(operator=True),
+        )
         with watched(runner) as w:
             w.until(lambda: any(e.cause == "Reset" for e in w.events))
             reset = next(e for e in w.events if e.cause == "Reset")
@@ -247,10 +266,12 @@ def test_an_estop_while_the_session_is_prepared_latches_before_the_loop_exists(
     protocol = Protocol.from_mapping(
         {"name": "p", "difficulty": {"pretrain_rounds": 60}, "phases": [level]}
     )
-    runner = SessionRunner(protocol, subject, workspaces=spaces, realtime=True, operator=True)
+    runner = SessionRunner(
+        protocol, subject, workspaces=spaces, options=RunOptions(realtime=True, operator=True)
+    )
     with watched(runner) as w:
         assert runner.loop is None
-        assert runner.command("estop") == "fault"  # latched: the loop is not there yet
+        assert runner.command("estop")[0] == "fault"  # latched: the loop is not there yet
         with pytest.raises(SessionError, match="being prepared"):
             runner.command("reset")
         w.until(lambda: w.state() is not None)
@@ -258,7 +279,7 @@ def test_an_estop_while_the_session_is_prepared_latches_before_the_loop_exists(
         assert {s for _, s in w.states} == {FAULT}, "the loop started e-stopped, and holds"
         assert runner.operator.command("reset")[0] == "idle"
         w.until(lambda: w.state() == IDLE)  # the operator sees the robot hold, then resumes
-        assert runner.command("resume") == "running"
+        assert runner.command("resume")[0] == "running"
         w.thread.join(30.0)
     assert w.result is not None
     assert w.result.status == "finished", w.error
@@ -271,14 +292,16 @@ def test_an_estop_while_the_session_is_prepared_latches_before_the_loop_exists(
 def test_an_estop_between_rounds_and_another_while_held_both_wait_for_reset_and_resume(
     subject: Subject, spaces: dict
 ) -> None:
-    """An e-stop the moment a round ends (from the live callback, between rounds): the next
+    """An e-stop the moment a round ends (from the listener, between rounds): the next
     round does not start; while held after the reset a second e-stop latches again, a resume
     is refused until it is reset."""
-    runner = SessionRunner(reaches(2), subject, workspaces=spaces, realtime=True, operator=True)
+    runner = SessionRunner(
+        reaches(2), subject, workspaces=spaces, options=RunOptions(realtime=True, operator=True)
+    )
     pressed: list[float] = []
 
-    def on_round(kind: str, data: Any) -> None:
-        if kind == "round" and not pressed:
+    def on_round(event: SessionEvent) -> None:
+        if isinstance(event, RoundFinished) and not pressed:
             state, time_s = runner.operator.command("estop")
             assert state == "fault"
             pressed.append(time_s)
@@ -304,7 +327,9 @@ def test_an_estop_between_rounds_and_another_while_held_both_wait_for_reset_and_
 
 
 def test_a_stop_while_held_ends_the_session(subject: Subject, spaces: dict) -> None:
-    runner = SessionRunner(reaches(2), subject, workspaces=spaces, realtime=True, operator=True)
+    runner = SessionRunner(
+        reaches(2), subject, workspaces=spaces, options=RunOptions(realtime=True, operator=True)
+    )
     with watched(runner) as w:
         w.until(lambda: w.state() == RUNNING)
         runner.command("estop")
@@ -323,7 +348,11 @@ def test_a_fault_before_the_first_round_ends_a_session_without_operator_at_once(
     moves, the arm never sent."""
     with emulator("--estop", "0.0", "30.0") as port:
         runner = SessionRunner(
-            reaches(1), subject, EMULATED, device=f"udp://127.0.0.1:{port}", workspaces=spaces
+            reaches(1),
+            subject,
+            EMULATED,
+            workspaces=spaces,
+            device=UdpDevice(f"udp://127.0.0.1:{port}"),
         )
         with watched(runner) as w:
             w.thread.join(20.0)

@@ -20,6 +20,7 @@ import pytest
 
 from rehabarm.apps.server.live import LiveHub
 from rehabarm.apps.server.messages import MESSAGES
+from rehabarm.session.events import SamplesArrived
 from rehabarm.session.records import SAMPLE_SCHEMA
 from serverkit import CSRF, WS, add_subject, client, start
 
@@ -153,7 +154,6 @@ def _part(t0: float, n: int = 20) -> dict[str, np.ndarray]:
     part["t_s"] = t0 + np.arange(1, n + 1) * 1e-3
     part["state"] = np.full(n, 2, dtype=np.uint8)
     part["left_x_m"] = part["t_s"] * 0.1
-    part["round"] = 0  # type: ignore[assignment]
     return part
 
 
@@ -175,11 +175,11 @@ def test_a_client_that_does_not_read_loses_old_frames_and_slows_nobody() -> None
         stop = threading.Event()
         calls: list[float] = []
 
-        def session_thread() -> None:  # the runner's callbacks at 50 Hz, as in real time
+        def session_thread() -> None:  # the runner's events at 50 Hz, as in real time
             t = 0.0
             while not stop.is_set():
                 began = time.perf_counter()
-                hub.on_live("samples", _part(t))
+                hub.on_event(SamplesArrived(0, _part(t)))
                 calls.append(time.perf_counter() - began)
                 t += 0.02
                 time.sleep(0.02)

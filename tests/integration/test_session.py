@@ -21,10 +21,11 @@ import pytest
 
 from emulator import start_emulator
 from rehabarm import Setup, Subject, build_workspaces
+from rehabarm.control.devices import SimDevice, UdpDevice, VirtualSubject
 from rehabarm.errors import InputError, SessionError
 from rehabarm.field.repulsive import RepulsiveField
 from rehabarm.session.protocol import ProtocolSource, read_protocol
-from rehabarm.session.runner import SessionRunner
+from rehabarm.session.runner import RunOptions, SessionRunner
 from rehabarm.store import open_store
 
 EXE = str(Path(sys.executable).with_name("rehabarm"))
@@ -85,9 +86,8 @@ def test_stored_round_trip(store_url: str, tmp_path: Path, subject: Subject, spa
     source = write_protocol(tmp_path, ROUND_TRIP)
     with open_store(store_url) as store:
         result = SessionRunner(
-            source.protocol, subject, store=store, protocol_text=source.text,
-            workspaces=spaces, seed=0, subject_name="S01",
-        ).run()  # fmt: skip
+            source, subject, workspaces=spaces, options=RunOptions(seed=0, subject_name="S01")
+        ).run(store)
     assert result.status == "finished"
     assert [r.phase for r in result.rounds] == ["reach"] * 2 + ["trace"] * 2 + ["level1"] * 3
     assert all(r.status == "done" for r in result.rounds)
@@ -164,9 +164,11 @@ def test_an_eta0_out_of_range_is_refused_before_anything_is_stored(
     with open_store(url) as store:
         with pytest.raises(InputError, match=r"eta0 = 6000.0: expected eta_min <= eta0 <= eta_max"):
             SessionRunner(
-                source.protocol, subject, store=store, protocol_text=source.text,
-                workspaces=spaces, seed=0, eta0={"left": 530.0, "right": 6000.0},
-            )  # fmt: skip
+                source,
+                subject,
+                workspaces=spaces,
+                options=RunOptions(seed=0, eta0={"left": 530.0, "right": 6000.0}),
+            )
         assert store.sessions() == []
 
 
@@ -174,10 +176,7 @@ def test_a_round_faulted_twice_aborts_the_session(tmp_path: Path, subject: Subje
     source = write_protocol(tmp_path, FAULTS)
     url = f"sqlite:///{tmp_path / 'faults.db'}"
     with open_store(url) as store, pytest.raises(SessionError, match="SpeedLimit") as caught:
-        SessionRunner(
-            source.protocol, subject, store=store, protocol_text=source.text,
-            workspaces=spaces, seed=0,
-        ).run()  # fmt: skip
+        SessionRunner(source, subject, workspaces=spaces, options=RunOptions(seed=0)).run(store)
     result = caught.value.result  # type: ignore[attr-defined]
     assert result.status == "aborted"
     assert "SpeedLimit" in result.reason
@@ -257,9 +256,12 @@ def test_the_impaired_side_gets_more_assistance_and_stays_in_its_workspace(
     assert spaces["left"].area_mm2 == pytest.approx(healthy["left"].area_mm2)
     source = write_protocol(tmp_path, IMPAIRED)
     result = SessionRunner(
-        source.protocol, subject, workspaces=spaces, seed=0, fm_ue={"left": 66.0, "right": 30.0},
-        keep_samples=True,
-    ).run()  # fmt: skip
+        source.protocol,
+        subject,
+        workspaces=spaces,
+        device=SimDevice(VirtualSubject(fm_ue={"left": 66.0, "right": 30.0}, seed=0)),
+        options=RunOptions(seed=0, keep_samples=True),
+    ).run()
     assert result.status == "finished"
     assert not [e for e in result.events if e.kind == "fault"]  # no WallCrossed, no fault
     assert all(r.status == "done" for r in result.rounds)
@@ -312,9 +314,12 @@ def test_mirror_coupling_pulls_only_the_follower(
     url = f"sqlite:///{tmp_path / 'mirror.db'}"
     with open_store(url) as store:
         result = SessionRunner(
-            source.protocol, impaired, store=store, protocol_text=source.text, workspaces=spaces,
-            seed=0, fm_ue={"left": 66.0, "right": 40.0},
-        ).run()  # fmt: skip
+            source,
+            impaired,
+            workspaces=spaces,
+            device=SimDevice(VirtualSubject(fm_ue={"left": 66.0, "right": 40.0}, seed=0)),
+            options=RunOptions(seed=0),
+        ).run(store)
         samples = store.samples(result.session_id)
     assert result.status == "finished"
     assert samples.num_rows == 2 * 1800  # 1.5 desired durations and the rest, twice
@@ -401,9 +406,13 @@ def test_session_over_udp(tmp_path: Path, subject: Subject, spaces, emulator: in
     url = f"sqlite:///{tmp_path / 'udp.db'}"
     with open_store(url) as store:
         result = SessionRunner(
-            source.protocol, subject, LENIENT, store=store, protocol_text=source.text,
-            workspaces=spaces, seed=0, device=f"udp://127.0.0.1:{emulator}",
-        ).run()  # fmt: skip
+            source,
+            subject,
+            LENIENT,
+            workspaces=spaces,
+            device=UdpDevice(f"udp://127.0.0.1:{emulator}"),
+            options=RunOptions(seed=0),
+        ).run(store)
         assert result.status == "finished"
         assert result.simulated_s == pytest.approx(1.4)
         assert 1.4 <= result.wall_s <= 1.4 + 3.0  # real time, not as fast as possible
@@ -417,7 +426,10 @@ def test_simulated_session_in_real_time(tmp_path: Path, subject: Subject, spaces
     none from before it began, and the rounds take their length in wall time."""
     source = write_protocol(tmp_path, UDP)
     result = SessionRunner(
-        source.protocol, subject, workspaces=spaces, seed=0, realtime=True, keep_samples=True
+        source.protocol,
+        subject,
+        workspaces=spaces,
+        options=RunOptions(seed=0, realtime=True, keep_samples=True),
     ).run()
     assert [(r.index, r.status) for r in result.rounds] == [(0, "done"), (1, "done")]
     assert 1.4 <= result.wall_s <= 1.4 + 3.0
@@ -480,13 +492,19 @@ def test_stored_rounds_pretrain_a_later_session(tmp_path: Path, subject: Subject
         tmp_path, LEVELS.replace("duration_s = 2.5", "duration_s = 3.5"), "o.toml"
     )
     with open_store(url) as store:
-        a = SessionRunner(first.protocol, subject, store=store, workspaces=spaces, seed=0).run()
-        b = SessionRunner(other.protocol, subject, store=store, workspaces=spaces, seed=1).run()
+        a = SessionRunner(
+            first.protocol, subject, workspaces=spaces, options=RunOptions(seed=0)
+        ).run(store)
+        b = SessionRunner(
+            other.protocol, subject, workspaces=spaces, options=RunOptions(seed=1)
+        ).run(store)
         history = store.rounds(a.session_id) + store.rounds(b.session_id)
         later = SessionRunner(
-            first.protocol, subject, store=store, workspaces=spaces, seed=2, pretrain=False,
-            history=history,
-        ).run()  # fmt: skip
+            first.protocol,
+            subject,
+            workspaces=spaces,
+            options=RunOptions(seed=2, pretrain=False, history=history),
+        ).run(store)
         events = store.events(later.session_id)
         assert store.session(later.session_id).config["history_rounds"] == 12
     (pretrained,) = [e for e in events if e.cause == "Pretrained"]
@@ -502,7 +520,9 @@ def test_stored_rounds_pretrain_a_later_session(tmp_path: Path, subject: Subject
     first_decision = later.rounds[0].sides["left"].decision
     assert first_decision["round"] == 7  # the six stored rounds and this one
     assert first_decision["mode"] == "topsis"  # informative at once: no cold start
-    cold = SessionRunner(first.protocol, subject, workspaces=spaces, seed=2, pretrain=False).run()
+    cold = SessionRunner(
+        first.protocol, subject, workspaces=spaces, options=RunOptions(seed=2, pretrain=False)
+    ).run()
     assert cold.rounds[0].sides["left"].decision["mode"] == "explore"
     assert [e.cause for e in cold.events if e.cause == "Pretrained"] == []
 
@@ -556,7 +576,10 @@ def test_a_reach_broken_into_pieces_is_read_as_too_slow(
     which can read as too fast. The controller is told each such reach took all the time
     allowed, and a BrokenReach event says so."""
     result = SessionRunner(
-        write_protocol(tmp_path, STIFF).protocol, subject, workspaces=spaces, seed=0
+        write_protocol(tmp_path, STIFF).protocol,
+        subject,
+        workspaces=spaces,
+        options=RunOptions(seed=0),
     ).run()
     broken = [e for e in result.events if e.cause == "BrokenReach"]
     assert len(broken) >= 2, [e.cause for e in result.events]  # measured: 3 of the 4
@@ -581,7 +604,7 @@ def test_the_mirror_leader_is_the_side_the_subject_is_not_affected_on(
     source = write_protocol(tmp_path, mirror_protocol("unaffected"))
     left = subject.model_copy(update={"affected_side": "left"})
     result = SessionRunner(
-        source.protocol, left, workspaces=spaces, seed=0, keep_samples=True
+        source.protocol, left, workspaces=spaces, options=RunOptions(seed=0, keep_samples=True)
     ).run()
     samples = result.samples
     assert samples is not None
@@ -592,4 +615,9 @@ def test_the_mirror_leader_is_the_side_the_subject_is_not_affected_on(
     assert force["left"].max() > 0.5  # the follower is pulled to the mirror image
     assert np.mean(force["left"] > 0.01) > 0.5
     with pytest.raises(InputError, match="the right side scores lower"):
-        SessionRunner(source.protocol, left, workspaces=spaces, fm_ue={"left": 66, "right": 30})
+        SessionRunner(
+            source.protocol,
+            left,
+            workspaces=spaces,
+            device=SimDevice(VirtualSubject(fm_ue={"left": 66, "right": 30})),
+        )

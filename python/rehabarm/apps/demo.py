@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from rich import box
 from rich.console import Console
-from rich.progress import Progress
+from rich.progress import Progress, TaskID
 from rich.table import Table
 
 from rehabarm.model.bench import Setup
@@ -26,8 +26,9 @@ from rehabarm.model.workspace import Workspace, build_workspaces, save_workspace
 from rehabarm.report.analysis import summary
 from rehabarm.report.html import write_report
 from rehabarm.report.plots import PAPER_TARGETS_MM, plot_workspaces, save
+from rehabarm.session.events import RoundFinished, SessionEvent
 from rehabarm.session.protocol import read_protocol
-from rehabarm.session.runner import SessionRunner
+from rehabarm.session.runner import RunOptions, SessionRunner
 from rehabarm.store import open_store
 
 __all__ = ["DEMO_HEIGHTS_MM", "run_demo"]
@@ -108,18 +109,11 @@ def run_demo(
                 for source in experiments:
                     bar.update(task, description=f"{height:.0f} mm: {source.protocol.name}")
                     t = time.perf_counter()
+                    options = RunOptions(seed=seed, eta0=eta0, subject_name=f"demo-{height:.0f}mm")
                     result = SessionRunner(
-                        source.protocol,
-                        subject,
-                        setup,
-                        store=store,
-                        protocol_text=source.text,
-                        subject_name=f"demo-{height:.0f}mm",
-                        eta0=eta0,
-                        seed=seed,
-                        workspaces=spaces,
-                        progress=lambda done, n: bar.advance(task),
-                    ).run()
+                        source, subject, setup, workspaces=spaces, options=options,
+                        listener=lambda event: _advance(bar, task, event),
+                    ).run(store)  # fmt: skip
                     timing["sessions_s"] += time.perf_counter() - t
                     timing["simulated_s"] += result.simulated_s
                     for key in ("loop_s", "store_s", "pretrain_s"):
@@ -155,6 +149,12 @@ def run_demo(
         "figure": str(figure),
         "timing": {k: round(v, 2) for k, v in timing.items()},
     }
+
+
+def _advance(bar: Progress, task: TaskID, event: SessionEvent) -> None:
+    """The bar one round on when a planned round is done."""
+    if isinstance(event, RoundFinished) and event.record.status == "done":
+        bar.advance(task)
 
 
 def _fmt(value: Any, spec: str) -> str:

@@ -5,10 +5,11 @@ commands (each answered: the supervisor's state, or :class:`~rehabarm.errors.Com
 with its reason), sets k and eta (ramped in), couples the handles, and collects the telemetry
 (one row a tick, the columns of :data:`rehabarm.session.records.SAMPLE_SCHEMA`).
 
-Devices: ``"sim"``, the virtual subject on the simulated robot, in-process, given each round's
-tasks in advance (``schedule``; :meth:`ControlLoop.begin_round` starts one); or
-``"udp://HOST:PORT"``, a robot's controller (or ``rehabarm emulate``) speaking the protocol of
-docs/protocol.md (:func:`parse_device` checks the address before anything starts).
+Devices (:mod:`rehabarm.control.devices`): a :class:`~rehabarm.control.devices.SimDevice`, the
+virtual subject on the simulated robot, in-process, given each round's tasks in advance
+(``schedule``; :meth:`ControlLoop.begin_round` starts one); or a
+:class:`~rehabarm.control.devices.UdpDevice`, a robot's controller (or ``rehabarm emulate``)
+speaking the protocol of docs/protocol.md.
 
 The supervisor's limits are the bench's (:class:`~rehabarm.model.bench.BenchLimits`,
 ``setup.limits``) or tighter ones; looser ones are refused.
@@ -43,7 +44,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rehabarm import _core
-from rehabarm.control.devices import parse_device
+from rehabarm.control.devices import Device, SimDevice, VirtualSubject
+from rehabarm.control.settings import CouplingSettings, FieldSettings, LoopSettings
 from rehabarm.control.tasks import core_bench
 from rehabarm.errors import InputError
 from rehabarm.model.bench import BenchLimits, Setup
@@ -122,8 +124,10 @@ class ControlLoop:
     workspaces : mapping side -> Workspace
         Each handle's field boundary.
     k, eta : float or one per side
-        Initial difficulty level [(m/s)/N] and field eta [1/m^2].
-    device : "sim" or "udp://HOST:PORT"
+        Initial difficulty level [(m/s)/N] and field eta [1/m^2] (default: the field's
+        ``eta0_per_m2``).
+    device : SimDevice or UdpDevice
+        The robot (default: the simulated one with a healthy virtual subject).
     schedule : list of (left task, right task), optional
         The simulated subject's task of each round (:func:`rehabarm.control.tasks.task_tuple`).
     start_m : (2, 3) array, optional
@@ -132,11 +136,10 @@ class ControlLoop:
         The supervisor's limits (default ``setup.limits``, the robot's own); each at most the
         robot's, or :class:`~rehabarm.errors.ConfigError`. The hard wall is each workspace
         grown by its ``wall_margin_mm``.
-    coupling : (stiffness N/m, damping N s/m, max force N)
-        The mirror coupling's spring-damper.
-    effort_n : float, optional
-        The simulated subject's comfortable effort F_c [N], healthy (its Fugl-Meyer score
-        scales it); default the calibrated one (docs/guide/simulation.md).
+    field, coupling, loop : FieldSettings, CouplingSettings, LoopSettings
+        The repulsive field (d0, gain, the ramp of k and eta), the mirror coupling's
+        spring-damper, the tick rate and the admittance's mass (rehabarm.control.settings:
+        their defaults).
     """
 
     def __init__(
@@ -144,27 +147,23 @@ class ControlLoop:
         workspaces: Mapping[str, Workspace],
         setup: Setup,
         *,
-        k: float | Sequence[float] | Mapping[str, float] = 0.08,
-        eta: float | Sequence[float] | Mapping[str, float] = 400.0,
-        device: str = "sim",
+        k: float | Sequence[float] | Mapping[str, float],
+        eta: float | Sequence[float] | Mapping[str, float] | None = None,
+        device: Device | None = None,
         mode: Mode = "realtime",
         schedule: Sequence[tuple[Task, Task]] = (),
         start_m: NDArray[np.float64] | None = None,
-        fm_ue: float | Sequence[float] | Mapping[str, float] = 66.0,
-        seed: int = 0,
-        rate_hz: float = 1000.0,
-        mass_kg: float = 0.5,
-        d0_m: float = 0.1,
-        gain_nm: float = 1.0,
-        ramp_s: float = 0.1,
+        field: FieldSettings | None = None,
+        coupling: CouplingSettings | None = None,
         limits: BenchLimits | None = None,
-        coupling: tuple[float, float, float] = (200.0, 20.0, 15.0),
-        udp_local: str = "127.0.0.1:0",
+        loop: LoopSettings | None = None,
         realtime_priority: bool = True,
         lock_memory: bool = False,
-        effort_n: float | None = None,
     ) -> None:
-        kind, peer = parse_device(device)
+        device = SimDevice() if device is None else device
+        field = FieldSettings() if field is None else field
+        coupling = CouplingSettings() if coupling is None else coupling
+        loop = LoopSettings() if loop is None else loop
         robot = setup.limits
         if limits is not None:  # at most the robot's own
             robot.tightened(limits.model_dump(), "ControlLoop", "limits.")
@@ -177,9 +176,12 @@ class ControlLoop:
         self.limits = chosen
         for side_k in _pair(k, "k"):
             self._check_k(side_k)
+        self.device = device
         self.mode = mode
-        self.rate_hz = float(rate_hz)
+        self.rate_hz = float(loop.rate_hz)
         self._asked_priority = bool(realtime_priority)
+        simulated = isinstance(device, SimDevice)
+        subject = device.subject if isinstance(device, SimDevice) else VirtualSubject()
         self._loop = _core.ControlLoop(
             bench["boundaries"],
             bench["references"],
@@ -187,24 +189,24 @@ class ControlLoop:
             bench["travel_m"],
             start,
             _pair(k, "k"),
-            _pair(eta, "eta"),
+            _pair(field.eta0_per_m2 if eta is None else eta, "eta"),
             chosen.core(),
-            device=kind,
-            udp_local=udp_local,
-            udp_peer=peer or "127.0.0.1:9",
+            device="sim" if simulated else "udp",
+            udp_local="127.0.0.1:0" if simulated else device.local,
+            udp_peer="127.0.0.1:9" if simulated else device.peer,
             schedule=list(schedule),
-            fm_ue=_pair(fm_ue, "fm_ue"),
-            seed=int(seed),
+            fm_ue=[subject.fm_ue[s] for s in SIDES],
+            seed=subject.seed,
             mode=mode,
-            rate_hz=float(rate_hz),
-            mass_kg=float(mass_kg),
-            d0_m=float(d0_m),
-            gain_nm=float(gain_nm),
-            ramp_s=float(ramp_s),
-            coupling=[float(c) for c in coupling],
+            rate_hz=self.rate_hz,
+            mass_kg=float(loop.mass_kg),
+            d0_m=field.d0_m,
+            gain_nm=float(field.gain_nm),
+            ramp_s=float(field.ramp_s),
+            coupling=[coupling.stiffness_n_m, coupling.damping_ns_m, coupling.max_force_n],
             realtime_priority=realtime_priority,
             lock_memory=lock_memory,
-            effort_n=None if effort_n is None else float(effort_n),
+            effort_n=subject.effort_n,
         )
         self.report_: LoopReport | None = None
 

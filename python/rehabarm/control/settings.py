@@ -17,7 +17,18 @@ from rehabarm.field.learning import ETA0_PER_M2
 from rehabarm.model.bench import BenchLimits
 from rehabarm.model.subject import Side
 
-__all__ = ["CouplingSettings", "FieldSettings", "LimitSettings"]
+__all__ = ["CouplingSettings", "FieldSettings", "LimitSettings", "LoopSettings"]
+
+
+class LoopSettings(ConfigModel):
+    """How the loop runs: its tick rate and the admittance law's virtual mass (Eq 27)."""
+
+    rate_hz: Annotated[float, within(100.0, 10_000.0, "Hz")] = Field(
+        1000.0, description="the loop's tick rate (the paper's real-time controller: 1 kHz)"
+    )
+    mass_kg: Annotated[float, within(0.01, 100.0, "kg")] = Field(
+        0.5, description="virtual mass of each axis in the admittance law (Eq 27)"
+    )
 
 
 class FieldSettings(ConfigModel):

@@ -93,3 +93,10 @@ def _closed_length(path: NDArray[np.float64]) -> float:
 def start_point(task: tuple) -> list[float]:
     """Where a task begins (x, y) [m]; the origin for a rest."""
     return list(task[1][0]) if task[0] != "rest" else [0.0, 0.0]
+
+
+def level_plans(protocol: Protocol, workspaces: Mapping[str, Workspace]) -> list[PlannedRound]:
+    """The rounds of the protocol's difficulty levels alone, planned (what pre-training plays
+    and what stored rounds are read against)."""
+    levels = protocol.difficulty_levels()
+    return plan_rounds(protocol.model_copy(update={"phases": levels}), workspaces, 0)

@@ -2,25 +2,29 @@
 sessions", Eq 22-25): from stored rounds, or planned as an in-silico sweep.
 
 Both give, per difficulty level and side, pairs of a level k and the errors of Eq 20
-(``desired - measured``) that :meth:`rehabarm.adapt.difficulty.DifficultyController.pretrain` takes.
-The session runner (:mod:`rehabarm.session.runner`) plays the sweep on the virtual subject.
+(``desired - measured``) that :meth:`rehabarm.adapt.difficulty.DifficultyController.pretrain`
+takes. :func:`sweep_groups` plays the sweep on the virtual subject's loop.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
+from rehabarm.adapt.difficulty import DifficultyController
 from rehabarm.assess.desired import DesiredIndicators
-from rehabarm.assess.errors import errors_of
-from rehabarm.assess.indicators import INDICATOR_KEYS
+from rehabarm.assess.errors import errors_of, one_movement, reach_errors
+from rehabarm.assess.indicators import INDICATOR_KEYS, IndicatorSettings
+from rehabarm.model.subject import SIDES
+from rehabarm.session.driver import LoopDriver
 from rehabarm.session.plan import PlannedRound
 from rehabarm.session.records import RoundRecord
+from rehabarm.session.rounds import reach_of, track
 
-__all__ = ["Groups", "stored_groups", "sweep_plan"]
+__all__ = ["Groups", "pretrain", "stored_groups", "sweep_groups", "sweep_plan"]
 
 #: (level, side) -> [(k, [dP, dS, dD]), ...]
 Groups = dict[tuple[int, str], list[tuple[float, list[float]]]]
@@ -51,9 +55,9 @@ def stored_groups(
                     # a record without its measured path cannot be told broken: as measured
                     path_m = part.measured.get("path_length_mm", np.inf) * 1e-3
                     plan = None if plans is None else plans.get(level)
-                    errors = errors_of(
-                        want, part.measured, path_m, plan.phase.distance_m, plan.allowed_s
-                    )
+                    allowed = (None, None) if plan is None else (plan.phase.distance_m,
+                                                                 plan.allowed_s)  # fmt: skip
+                    errors = errors_of(want, part.measured, path_m, *allowed)
                     out.setdefault((level, side), []).append((part.k, errors))
     return out
 
@@ -86,3 +90,56 @@ def sweep_plan(
             sweep.append(dataclasses.replace(template, index=len(sweep), level=level))
         ks = np.vstack([ks, block])
     return sweep, ks
+
+
+def sweep_groups(
+    driver: LoopDriver,
+    sweep: Sequence[PlannedRound],
+    ks: NDArray[np.float64],
+    eta0: Mapping[str, float],
+    want: Callable[[PlannedRound], DesiredIndicators],
+    settings: IndicatorSettings,
+    stopped: Callable[[], bool],
+) -> tuple[Groups, int, int]:
+    """Play the sweep (:func:`sweep_plan`) on the virtual subject's loop (stepped, in silico)
+    and measure each round like any: the groups, the sides that did not move and the reaches
+    broken into pieces. A faulted round is passed over (the loop restarts)."""
+    loop = driver.loop
+    data: Groups = {}
+    still = broken = 0
+    driver.run_ticks(1)  # a first sample for the supervisor
+    loop.command("arm")
+    loop.command("start")
+    for planned, kk in zip(sweep, ks, strict=True):
+        for j, side in enumerate(SIDES):
+            loop.set_levels(side, float(kk[j]), eta0[side])
+        loop.begin_round(planned.index)
+        rows, faults = driver.run_ticks(round(planned.duration_s * loop.rate_hz))
+        if faults:  # in silico: reset and go on with the next round of the sweep
+            driver.restart(f"pre-training: fault {faults[0]['cause']}", stopped)
+            continue
+        desired = want(planned)
+        for j, side in enumerate(SIDES):
+            m = reach_of(track(rows, side), settings)
+            if isinstance(m, str):  # the hand did not move (a handle far too stiff)
+                still += 1
+                continue
+            broken += not one_movement(m.path_length_m, planned.phase.distance_m)
+            errors = reach_errors(desired, m, planned.phase.distance_m, planned.allowed_s)
+            data.setdefault((planned.level or 0, side), []).append((float(kk[j]), errors))
+    return data, still, broken
+
+
+def pretrain(
+    controllers: Mapping[tuple[int, str], DifficultyController], data: Groups
+) -> dict[str, float]:
+    """Give `data` to the controllers of its levels and sides
+    (:meth:`~rehabarm.adapt.difficulty.DifficultyController.pretrain`); the level each
+    controller starts at when its networks chose it, by ``"level/side"``."""
+    for key, rounds in data.items():
+        controllers[key].pretrain([r[0] for r in rounds], [r[1] for r in rounds])
+    return {
+        f"{level}/{side}": c.start_.k_next
+        for (level, side), c in sorted(controllers.items())
+        if c.start_ is not None
+    }

@@ -28,6 +28,7 @@ from rehabarm import _core
 from rehabarm.config import ConfigModel, within
 from rehabarm.control.loop import ControlLoop
 from rehabarm.errors import CommandRefusedError, InputError, SessionError
+from rehabarm.session.records import EventRecord
 
 __all__ = ["OPERATOR_COMMANDS", "RETRYABLE", "Operator", "RecoverySettings"]
 
@@ -78,7 +79,10 @@ class RecoverySettings(ConfigModel):
 
 
 #: What an operator may ask of a running session.
-OPERATOR_COMMANDS = ("pause", "resume", "estop", "reset")
+OPERATOR_COMMANDS = ("pause", "resume", "estop", "reset", "stop")
+#: The cause of each command's event.
+COMMAND_CAUSES = {"pause": "Pause", "resume": "Resume", "estop": "EStop", "reset": "Reset",
+                  "stop": "Stop"}  # fmt: skip
 POLL_S = 0.05  #: how often a waiting session looks at the supervisor (and beats its heart)
 
 
@@ -91,10 +95,15 @@ class Operator:
     present : bool
         An operator is there to reset and resume (the dashboard); else a fault that needs one
         ends the session.
+
+    Every command carried out is an event (kind ``operator``, its cause the command's, its
+    ``source`` who gave it) at the time it took effect on the loop's clock; the session's
+    thread takes them (:meth:`take_events`) and stores them with the session's own.
     """
 
     def __init__(self, present: bool) -> None:
         self.present = present
+        self._events: list[tuple[str, float | None, str]] = []  #: (cause, time_s, source)
         self._lock = threading.RLock()
         self._loop: ControlLoop | None = None
         self._estop = False  #: an e-stop asked while no loop existed
@@ -102,9 +111,11 @@ class Operator:
         self._stopped = threading.Event()
 
     # -- the operator's thread ----------------------------------------------------------------
-    def command(self, name: str) -> tuple[str, float | None]:
-        """pause, resume, estop or reset: the supervisor's state after it, and when it took
-        effect on the loop's clock [s] (None: no loop yet). Thread-safe.
+    def command(self, name: str, source: str = "operator") -> tuple[str, float | None]:
+        """pause, resume, estop, reset or stop: the supervisor's state after it (``stopping``
+        after a stop), and when it took effect on the loop's clock [s] (None: no loop yet, or a
+        stop, which takes effect after the current round). Thread-safe. `source` names who gave
+        it in its event.
 
         A resume goes on from a pause, or after a fault once it is reset (an arm and a start).
 
@@ -119,21 +130,30 @@ class Operator:
         if name not in OPERATOR_COMMANDS:
             raise InputError(f"command {name!r}: expected one of {', '.join(OPERATOR_COMMANDS)}")
         with self._lock:
-            loop = self._loop
-            if name == "estop":
-                if loop is None:  # latched: the loop starts e-stopped
-                    self._estop = True
-                    return "fault", None
-                return loop.command_timed("estop")
-            if loop is None:
-                latched = "; the e-stop stays latched" if self._estop else ""
-                raise SessionError(
-                    f"{name}: the session is being prepared and the robot's loop is not "
-                    f"running yet{latched}"
-                )
-            if name == "resume":
-                return self._resume(loop)
-            return loop.command_timed(name)
+            state, time_s = self._carry_out(name)
+            self._events.append((COMMAND_CAUSES[name], time_s, source))
+            return state, time_s
+
+    def _carry_out(self, name: str) -> tuple[str, float | None]:
+        loop = self._loop
+        if name == "stop":
+            self._stopped.set()
+            self._resumed.set()  # a waiting session wakes to see it
+            return "stopping", None
+        if name == "estop":
+            if loop is None:  # latched: the loop starts e-stopped
+                self._estop = True
+                return "fault", None
+            return loop.command_timed("estop")
+        if loop is None:
+            latched = "; the e-stop stays latched" if self._estop else ""
+            raise SessionError(
+                f"{name}: the session is being prepared and the robot's loop is not "
+                f"running yet{latched}"
+            )
+        if name == "resume":
+            return self._resume(loop)
+        return loop.command_timed(name)
 
     def _resume(self, loop: ControlLoop) -> tuple[str, float | None]:
         state = loop.command("status")
@@ -150,9 +170,15 @@ class Operator:
         self._resumed.set()
         return answer
 
-    def stop(self) -> None:
-        """Ask the session to end (after the current round, or now if it waits). Thread-safe."""
-        self._stopped.set()
+    def take_events(self, now_s: float, round_index: int | None) -> list[EventRecord]:
+        """The commands' events since the last call, in round `round_index`; one with no time of
+        its own (before the loop, a stop) at `now_s`."""
+        with self._lock:
+            taken, self._events = self._events, []
+        return [
+            EventRecord(now_s if t is None else t, round_index, "operator", cause, {"source": who})
+            for cause, t, who in taken
+        ]
 
     @property
     def stopped(self) -> bool:

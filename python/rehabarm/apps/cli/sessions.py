@@ -208,9 +208,9 @@ def session_run(
     On a robot a fault that needs the operator (an e-stop always) ends the session: resetting
     and resuming is the dashboard's (rehabarm serve).
     """
-    from rehabarm.control.devices import parse_device
+    from rehabarm.control.devices import VirtualSubject, parse_device
     from rehabarm.session.protocol import read_protocol
-    from rehabarm.session.runner import SessionRunner
+    from rehabarm.session.runner import RunOptions, SessionRunner
     from rehabarm.store import open_store
 
     subject = load_subject(subject_file, height_mm)
@@ -220,8 +220,6 @@ def session_run(
     setup = load_setup(setup_file)
     source = read_protocol(protocol)
     # everything that can be refused is, before the database is created or the robot moves
-    parse_device(device)
-    source.protocol.limits_on(setup.limits)
     if not 0.0 <= fm_ue <= 66.0:
         raise InputError(f"--fm-ue {fm_ue:g}: expected a Fugl-Meyer UE score in [0, 66]")
     if subject.affected_side == "none" and fm_ue != 66.0:
@@ -229,24 +227,21 @@ def session_run(
             f"--fm-ue {fm_ue:g} scores an impaired side: give the affected side (--affected-side "
             "left or right, or affected_side in the subject file)"
         )
+    virtual = VirtualSubject.impaired(subject.affected_side, fm_ue, seed=seed)
+    robot = parse_device(device, virtual)
+    source.protocol.limits_on(setup.limits)
     with open_store(database_url(db)) as store:
         for i in pretrain_from or []:
             store.session(i)  # an InputError naming a session that is not there
-        history = [r for i in pretrain_from or [] for r in store.rounds(i)]
-        result = SessionRunner(
-            source.protocol,
-            subject,
-            setup,
-            device=device,
-            store=store,
-            protocol_text=source.text,
-            subject_name=name,
-            fm_ue=fm_ue,
-            eta0=None if eta0 is None else {s: eta0 for s in SIDES},
+        options = RunOptions(
             seed=seed,
+            eta0=None if eta0 is None else {s: eta0 for s in SIDES},
             pretrain=sweep,
-            history=history,
-        ).run()
+            history=[r for i in pretrain_from or [] for r in store.rounds(i)],
+            sweep_subject=virtual,
+            subject_name=name,
+        )
+        result = SessionRunner(source, subject, setup, device=robot, options=options).run(store)
     out = {
         "session": result.session_id,
         "status": result.status,

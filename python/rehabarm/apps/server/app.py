@@ -390,12 +390,12 @@ def _session_routes(app: FastAPI, ctx: Context) -> None:
 
 
 def _command(ctx: Context, name: str) -> m.CommandResult:
-    """An operator's command to the running session, stored and streamed as an event."""
+    """An operator's command to the running session (the session stores and streams it as an
+    event)."""
     try:
-        state, time_s = ctx.manager.command(name)
+        state, _ = ctx.manager.command(name)
     except (SessionError, CommandRefusedError) as exc:
         raise HTTPException(409, f"{name}: {exc}") from None
-    ctx.operator_event(name, time_s)
     return m.CommandResult(ok=True, state=state)
 
 

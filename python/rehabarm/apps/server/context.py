@@ -15,8 +15,8 @@ from fastapi import HTTPException
 
 from rehabarm import __version__
 from rehabarm.apps.server import messages as m
-from rehabarm.apps.server.live import LiveHub, event_message
-from rehabarm.apps.server.sessions import SessionManager, fm_ue_per_side
+from rehabarm.apps.server.live import LiveHub
+from rehabarm.apps.server.sessions import SessionManager
 from rehabarm.errors import ConfigError, InputError
 from rehabarm.model.bench import Setup
 from rehabarm.model.subject import Subject
@@ -27,7 +27,6 @@ from rehabarm.session.protocol import (
     builtin_protocols,
     read_protocol,
 )
-from rehabarm.session.records import EventRecord
 from rehabarm.store import Store, StoredSubject
 
 __all__ = ["Context", "load_protocols"]
@@ -146,25 +145,11 @@ class Context:
             subject_id=stored.id,
             pseudonym=stored.pseudonym,
             subject=subject,
-            fm_ue=fm_ue_per_side(c.get("affected_side", "none"), c.get("fm_ue", 66.0)),
+            fm_ue=c.get("fm_ue", 66.0),
             source=source,
             device=device,
             workspaces=self.workspaces(stored),
         )
-
-    def operator_event(self, command: str, time_s: float | None) -> None:
-        """Stream an operator's command as an event at the time it took effect (`time_s`, the
-        loop's clock; None: the latest sample's), and have the session thread store it."""
-        now = self.hub.state()
-        session_id = now["session_id"]
-        if session_id is None:
-            return
-        latest = now["t_s"] if now["t_s"] is not None else 0.0
-        t = latest if time_s is None else time_s
-        cause = {"estop": "EStop"}.get(command, command.capitalize())
-        event = EventRecord(t, now["stored_round"], "operator", cause, {"source": "dashboard"})
-        self.hub.publish_soon(event_message(event).model_dump_json())
-        self.manager.operator_event(event)
 
     def report(self, session_id: int) -> Path:
         """The folder of a session's report, written once (409 while the session runs)."""

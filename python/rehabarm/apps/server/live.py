@@ -1,6 +1,7 @@
-"""The dashboard's live stream: runner callbacks -> frames -> WebSocket clients (issue 8).
+"""The dashboard's live stream: the runner's events -> frames -> WebSocket clients.
 
-The session thread calls :meth:`LiveHub.on_live` (the runner's ``live`` callback): samples go
+The session thread calls :meth:`LiveHub.on_event` with the runner's events
+(:mod:`rehabarm.session.events`): samples go
 into a latest-value slot under a lock (never a wait on the event loop), rounds, events and the
 session's start and end are serialised there and handed to the loop with
 ``call_soon_threadsafe``. On the loop, one task sends a ``frame`` at a steady ``rate_hz``
@@ -25,6 +26,7 @@ import logging
 import math
 import threading
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -43,6 +45,13 @@ from rehabarm.apps.server.messages import (
 )
 from rehabarm.assess.desired import minimum_jerk
 from rehabarm.model.subject import SIDES
+from rehabarm.session.events import (
+    EventRecorded,
+    RoundFinished,
+    RoundStarted,
+    SamplesArrived,
+    SessionEvent,
+)
 from rehabarm.session.records import EventRecord, RoundRecord
 
 __all__ = ["Client", "LiveHub", "round_row"]
@@ -320,38 +329,38 @@ class LiveHub:
         msg = SessionMsg(session_id=session_id, status=status, reason=reason)  # type: ignore[arg-type]
         self.publish_soon(msg.model_dump_json())
 
-    def on_live(self, kind: str, data: Any) -> None:
-        """The runner's ``live`` callback (the session thread). It never raises: a fault of
-        the dashboard must not end a session, so a failure is logged and counted."""
+    def on_event(self, event: SessionEvent) -> None:
+        """The runner's events (the session thread). It never raises: a fault of the dashboard
+        must not end a session, so a failure is logged and counted."""
         try:
-            if kind == "samples":
-                self._samples(data)
-            elif kind == "state":
+            if isinstance(event, SamplesArrived):
+                self._samples(event.round, event.columns)
+            elif isinstance(event, RoundStarted):
                 with self._lock:
-                    self._now.round, self._now.phase = int(data["round"]), str(data["phase"])
-            elif kind == "round":
-                self.publish_soon(RoundMsg(**round_row(data)).model_dump_json())
-            elif kind == "event":
-                self.publish_soon(event_message(data).model_dump_json())
+                    self._now.round, self._now.phase = event.round, event.phase
+            elif isinstance(event, RoundFinished):
+                self.publish_soon(RoundMsg(**round_row(event.record)).model_dump_json())
+            elif isinstance(event, EventRecorded):
+                self.publish_soon(event_message(event.event).model_dump_json())
         except Exception:  # the session goes on whatever the dashboard's trouble (docstring)
             self.callback_errors += 1
-            log.exception("live callback %s failed", kind)
+            log.exception("live event %s failed", type(event).__name__)
 
-    def _samples(self, part: dict[str, Any]) -> None:
+    def _samples(self, round_index: int | None, part: Mapping[str, Any]) -> None:
         arrived = time.time()
         t = np.asarray(part["t_s"], dtype=float)
         if len(t) == 0:
             return
-        last = {k: float(v[-1]) for k, v in part.items() if k != "round"}
+        last = {k: float(v[-1]) for k, v in part.items()}
         with self._lock:
             now = self._now
             now.row = last
             now.offsets.append((arrived, arrived - last["t_s"]))
             while now.offsets and now.offsets[0][0] < arrived - OFFSET_WINDOW_S:
                 now.offsets.popleft()
-            if part["round"] is None:  # between rounds (the robot holds): no round's profile
+            if round_index is None:  # between rounds (the robot holds): no round's profile
                 return
-            index = int(part["round"])
+            index = round_index
             if now.samples_round != index:
                 now.samples_round, now.t0 = index, float(t[0])
                 now.times, now.speed = [], {s: [] for s in SIDES}

@@ -1,77 +1,41 @@
 """The dashboard's one running session: a SessionRunner in a thread, and the operator's
 commands to it.
 
-One robot, so one session at a time. The runner runs in real time with an operator (after a
-fault that needs one it waits for the operator's reset and resume, or stop: see
-:mod:`rehabarm.session.recovery`), tells the :class:`~rehabarm.apps.server.live.
-LiveHub` as it goes, and writes through its own :class:`~rehabarm.store.Store` on the server's
-database (SQLAlchemy's engine is shared by no thread but the session's; SQLite in WAL mode lets
-the server read meanwhile).
+One robot, so one session at a time. The runner is made in the request's thread (so that
+anything it refuses is the request's answer), runs in its own thread in real time with an
+operator (after a fault that needs one it waits for the operator's reset and resume, or stop:
+see :mod:`rehabarm.session.recovery`), and writes through its own
+:class:`~rehabarm.store.Store` on the server's database (SQLAlchemy's engine is shared by no
+thread but the session's; SQLite in WAL mode lets the server read meanwhile). The
+:class:`~rehabarm.apps.server.live.LiveHub` listens to its events
+(:mod:`rehabarm.session.events`).
 
-The subject's row is the dashboard's (its config also holds ``fm_ue``): the runner's
-``ensure_subject`` is answered with that row's id rather than overwriting it. The operator's
-commands are stored as events by the session thread too (at its next live callback, and before
-the session is closed), so that the session's writes never wait on the server's.
+The subject's row is the dashboard's (its config also holds ``fm_ue``): the runner is given its
+id. The operator's commands are events of the runner's own (:class:`rehabarm.session.recovery.
+Operator`), stored and streamed by the session's thread.
 """
 
 from __future__ import annotations
 
 import logging
-import queue
 import threading
 from collections.abc import Mapping
-from typing import Any
 
 from rehabarm.apps.server.live import LiveHub
-from rehabarm.errors import RehabarmError, SessionError
+from rehabarm.control.devices import VirtualSubject, parse_device
+from rehabarm.errors import SessionError
 from rehabarm.model.bench import Setup
-from rehabarm.model.subject import Subject, fm_ue_per_side
+from rehabarm.model.subject import Subject
 from rehabarm.model.workspace import Workspace
+from rehabarm.session.events import SessionEvent, SessionStarted
 from rehabarm.session.protocol import ProtocolSource
-from rehabarm.session.records import EventRecord
-from rehabarm.session.runner import SessionRunner
+from rehabarm.session.runner import RunOptions, SessionRunner
 from rehabarm.store import open_store
 
-__all__ = ["SessionManager", "fm_ue_per_side"]
+__all__ = ["SessionManager"]
 
 log = logging.getLogger("rehabarm.server")
 START_TIMEOUT_S = 60.0
-
-
-class _SessionStore:
-    """The session thread's store, with the subject already chosen and the new session's id
-    reported to the manager once the runner has opened it."""
-
-    def __init__(self, store: Any, subject_id: int, started: threading.Event) -> None:
-        self._store = store
-        self._subject_id = subject_id
-        self._started = started
-        self.session_id: int | None = None
-        self.pending: queue.SimpleQueue[EventRecord] = queue.SimpleQueue()
-
-    def store_pending(self) -> None:
-        """Store the operator's events queued so far (the session thread)."""
-        while self.session_id is not None:
-            try:
-                event = self.pending.get_nowait()
-            except queue.Empty:
-                return
-            self._store.add_event(self.session_id, event)
-
-    def finish_session(self, *args: Any, **kwargs: Any) -> None:
-        self.store_pending()
-        self._store.finish_session(*args, **kwargs)
-
-    def ensure_subject(self, pseudonym: str, config: dict[str, Any]) -> int:
-        return self._subject_id
-
-    def start_session(self, *args: Any, **kwargs: Any) -> int:
-        self.session_id = self._store.start_session(*args, **kwargs)
-        self._started.set()
-        return self.session_id
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._store, name)
 
 
 class SessionManager:
@@ -87,23 +51,6 @@ class SessionManager:
         self.status: str | None = None  #: running, finished or aborted (the latest session)
         self.reason = ""
         self._lock = threading.Lock()
-        self._store: _SessionStore | None = None
-
-    def _live(self, kind: str, data: Any) -> None:
-        """The runner's live callback: the hub, then the operator's events to store."""
-        self.hub.on_live(kind, data)
-        store = self._store
-        if store is not None:
-            try:
-                store.store_pending()
-            except RehabarmError as exc:  # never the session's end: logged
-                log.warning("operator event not stored: %s", exc)
-
-    def operator_event(self, event: EventRecord) -> None:
-        """Queue an operator's event for the session thread to store."""
-        store = self._store
-        if store is not None:
-            store.pending.put(event)
 
     @property
     def running(self) -> bool:
@@ -115,36 +62,48 @@ class SessionManager:
         subject_id: int,
         pseudonym: str,
         subject: Subject,
-        fm_ue: Mapping[str, float],
+        fm_ue: float,
         source: ProtocolSource,
         device: str,
         workspaces: Mapping[str, Workspace],
     ) -> int:
-        """Start a session in its thread; its id once stored. SessionError if one runs."""
+        """Start a session in its thread; its id once stored. SessionError if one runs;
+        InputError (or ConfigError) for what the runner refuses."""
         with self._lock:
             if self.running:
                 raise SessionError(f"session {self.session_id} is running: stop it first")
+            virtual = VirtualSubject.impaired(subject.affected_side, fm_ue)
+            started = threading.Event()
+
+            def listen(event: SessionEvent) -> None:
+                if isinstance(event, SessionStarted):
+                    assert event.session_id is not None  # the runner has a store
+                    self.session_id = event.session_id
+                    self.hub.begin(event.session_id, list(event.rounds), subject_id, workspaces)
+                    started.set()
+                else:
+                    self.hub.on_event(event)
+
             runner = SessionRunner(
-                source.protocol,
+                source,
                 subject,
                 self.setup,
-                device=device,
-                protocol_text=source.text,
-                subject_name=pseudonym,
-                fm_ue=dict(fm_ue),
+                device=parse_device(device, virtual),
                 workspaces=workspaces,
-                realtime=True,
-                live=self._live,
-                operator=True,
+                options=RunOptions(
+                    sweep_subject=virtual,
+                    realtime=True,
+                    operator=True,
+                    subject_name=pseudonym,
+                    subject_id=subject_id,
+                ),
+                listener=listen,
             )
-            started = threading.Event()
             failed: list[BaseException] = []
             thread = threading.Thread(
-                target=self._run,
-                args=(runner, subject_id, workspaces, started, failed),
-                name="rehabarm-session",
+                target=self._run, args=(runner, started, failed), name="rehabarm-session",
                 daemon=True,
-            )
+            )  # fmt: skip
             self.runner, self.thread = runner, thread
             self.session_id, self.status, self.reason = None, "running", ""
             thread.start()
@@ -155,29 +114,13 @@ class SessionManager:
             return self.session_id
 
     def _run(
-        self,
-        runner: SessionRunner,
-        subject_id: int,
-        workspaces: Mapping[str, Workspace],
-        started: threading.Event,
-        failed: list[BaseException],
+        self, runner: SessionRunner, started: threading.Event, failed: list[BaseException]
     ) -> None:
         """The session thread: its own store, the runner, the end told to the hub."""
         status, reason, store = "aborted", "", None
         try:
             store = open_store(self.db_url, recover=False)
-            wrapped = _SessionStore(store, subject_id, started)
-            runner.store = self._store = wrapped
-            original = wrapped.start_session
-
-            def start_session(*args: Any, **kwargs: Any) -> int:
-                session_id = original(*args, **kwargs)
-                self.session_id = session_id
-                self.hub.begin(session_id, runner.rounds, subject_id, workspaces)
-                return session_id
-
-            wrapped.start_session = start_session  # type: ignore[method-assign]
-            runner.run()
+            runner.run(store)
             status = "finished"
         except SessionError as exc:  # aborted: stored as such by the runner, with its reason
             reason = str(exc).removeprefix("session aborted: ")
@@ -189,7 +132,6 @@ class SessionManager:
             self.status, self.reason = status, reason
             started.set()
             self.hub.end(self.session_id, status, reason)
-            self._store = None
             if store is not None:
                 store.close()
 
@@ -203,11 +145,8 @@ class SessionManager:
         runner = self.runner
         if runner is None or not self.running:
             raise SessionError("no session is running")
-        if name == "stop":
-            runner.stop()
-            return "stopping", None
         try:
-            return runner.operator.command(name)
+            return runner.command(name, "dashboard")
         except SessionError as exc:  # no loop yet, or it ended between the check and now
             raise SessionError(f"{name}: {exc}") from None
 
