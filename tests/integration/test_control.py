@@ -28,7 +28,7 @@ from rehabarm.control.settings import FieldSettings
 from rehabarm.control.tasks import task_tuple
 from rehabarm.errors import CommandRefusedError, InputError
 from rehabarm.model.subject import SIDES
-from rehabarm.report.plots import PAPER_TARGETS_MM
+from rehabarm.session.protocol import PAPER_TARGETS_MM
 from rehabarm.session.simulate import simulate
 
 EXE = str(Path(sys.executable).with_name("rehabarm"))

@@ -13,6 +13,9 @@ import pytest
 from rehabarm import Setup, Subject, build_workspaces, save_workspaces
 from rehabarm.assess.indicators import measure_recording
 from rehabarm.assess.recordings import read_recording
+from rehabarm.errors import ConfigError
+from rehabarm.session.plan import plan_rounds
+from rehabarm.session.protocol import Phase, Protocol
 from rehabarm.session.simulate import CSV_COLUMNS, simulate
 
 EXE = str(Path(sys.executable).with_name("rehabarm"))
@@ -45,6 +48,40 @@ def test_reaches_go_between_the_paper_targets(spaces: dict) -> None:
     end_second = r.position_m[r.round == 1][-1] * 1e3
     np.testing.assert_allclose(end_second[0], [-400, 200], atol=15)
     assert r.inside.all()
+
+
+def test_a_simulated_round_lasts_as_a_session_plans_it(spaces: dict) -> None:
+    """A trace round is the tour's planned length and the rest, as a session's phase of the
+    same task plans it (before, a trace round's length was guessed from its point count); a
+    reach round is the desired duration and the rest."""
+    trace = Phase(name="t", rounds=2, task="trace", k=0.08)
+    reach = Phase(name="r", rounds=2, task="reach", k=0.08, duration_s=2.5, time_allowed=1.0)
+    for phase, kwargs in ((trace, {"task": "trace"}), (reach, {"duration_s": 2.5})):
+        planned = plan_rounds(Protocol(name="p", phases=[phase]), spaces)
+        r = simulate(Subject(height_mm=1765), Setup(), rounds=2, workspaces=spaces, **kwargs)
+        ticks = [round(p.duration_s * 1000) for p in planned]
+        assert [int((r.round == i).sum()) for i in range(2)] == ticks
+        if phase is trace:  # 0.2 s at rest, a tour of about 1.6 m at 100 mm/s, 0.5 s of rest
+            assert 10_000 < ticks[0] < 25_000
+    assert ticks == [3000, 3000]
+
+
+def test_simulate_checks_its_values_with_the_phases_bounds(spaces: dict) -> None:
+    subject, setup = Subject(height_mm=1765), Setup()
+    for kwargs, field in [
+        ({"rounds": 1001}, "rounds"),
+        ({"k": 0.0}, "k"),
+        ({"duration_s": 0.05}, "duration_s"),
+        ({"task": "trace", "trace_inset_mm": 250.0}, "trace_inset_mm"),
+        ({"eta": 0.5}, "eta0_per_m2"),
+        ({"k": setup.limits.max_k * 2}, "phases.0.k"),
+    ]:
+        with pytest.raises(ConfigError) as caught:
+            simulate(subject, setup, workspaces=spaces, **kwargs)
+        assert caught.value.field == field, (kwargs, caught.value)
+    # the phase's own range: a path outside the boundary, as a subject aiming at its edge
+    r = simulate(subject, setup, task="trace", rounds=1, trace_inset_mm=-10.0, workspaces=spaces)
+    assert r.rounds == 1
 
 
 def test_an_impaired_subject_moves_slower(spaces: dict, tmp_path: Path) -> None:

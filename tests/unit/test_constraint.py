@@ -96,6 +96,7 @@ def test_square_closed_form() -> None:
     assert field.peak_distance_m == pytest.approx(1 / np.sqrt(800))
     peak = field.force([[0.3 - field.peak_distance_m, 0.0]])[0, 0]
     assert -peak == pytest.approx(np.sqrt(800) * np.exp(-0.5))  # 17.2 N, paper notes
+    assert field.peak_force_n == pytest.approx(-peak, rel=1e-12)  # the field's own figure
 
 
 def test_outside_force_points_back_and_crossing_is_reported() -> None:

@@ -25,7 +25,7 @@ from rehabarm import (
     save_workspaces,
 )
 from rehabarm.model.workspace import section_points
-from rehabarm.report.plots import PAPER_TARGETS_MM
+from rehabarm.session.protocol import PAPER_TARGETS_MM
 
 N = 200_000  # enough for 0.2 % of the area (see the convergence test)
 

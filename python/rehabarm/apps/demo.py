@@ -25,9 +25,9 @@ from rehabarm.model.subject import Subject
 from rehabarm.model.workspace import Workspace, build_workspaces, save_workspaces
 from rehabarm.report.analysis import summary
 from rehabarm.report.html import write_report
-from rehabarm.report.plots import PAPER_TARGETS_MM, plot_workspaces, save
+from rehabarm.report.plots import plot_workspaces, save
 from rehabarm.session.events import RoundFinished, SessionEvent
-from rehabarm.session.protocol import read_protocol
+from rehabarm.session.protocol import PAPER_TARGETS_MM, read_protocol
 from rehabarm.session.runner import RunOptions, SessionRunner
 from rehabarm.store import open_store
 

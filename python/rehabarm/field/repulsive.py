@@ -157,6 +157,12 @@ class RepulsiveField:
         return float(self._core.peak_distance_m)
 
     @property
+    def peak_force_n(self) -> float:
+        """The field's largest force, at ``peak_distance_m`` inside the boundary (Eq 6):
+        ``gain sqrt(2 eta) e^-1/2`` [N] (17.2 N at eta = 400, gain 1)."""
+        return self.gain_nm * float(np.sqrt(2.0 * self.eta)) * float(np.exp(-0.5))
+
+    @property
     def boundary_m(self) -> FloatArray:
         """Boundary vertices as the core holds them (counter-clockwise) [m], shape (M, 2)."""
         return np.asarray(self._core.vertices_m)

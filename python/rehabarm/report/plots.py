@@ -17,24 +17,16 @@ from matplotlib.figure import Figure
 
 from rehabarm.errors import InputError
 from rehabarm.model.workspace import Workspace
-from rehabarm.session.protocol import PAPER_TARGETS_LEFT_MM
+from rehabarm.session.protocol import PAPER_TARGETS_MM
 
 __all__ = [
     "FIGURE_FORMATS",
-    "PAPER_TARGETS_MM",
     "figure_path",
     "plot_eta_history",
     "plot_field",
     "plot_workspaces",
     "save",
 ]
-
-#: The paper's reaching targets (Miao et al. 2024, section 3.1), device frame [mm].
-PAPER_TARGETS_MM: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {
-    "left": PAPER_TARGETS_LEFT_MM,
-    "right": ((-PAPER_TARGETS_LEFT_MM[0][0], PAPER_TARGETS_LEFT_MM[0][1]),
-              (-PAPER_TARGETS_LEFT_MM[1][0], PAPER_TARGETS_LEFT_MM[1][1])),
-}  # fmt: skip
 
 #: The figure formats rehabarm writes, by file extension: matplotlib's Agg, SVG and PDF
 #: backends, which need nothing outside matplotlib (its PGF needs LaTeX, AVIF a Pillow built

@@ -41,6 +41,7 @@ from rehabarm.session.recovery import RecoverySettings
 
 __all__ = [
     "PAPER_TARGETS_LEFT_MM",
+    "PAPER_TARGETS_MM",
     "REACH_TASKS",
     "TRACE_TASKS",
     "Phase",
@@ -54,6 +55,11 @@ __all__ = [
 #: The paper's reach targets for the left handle, from and to (device frame [mm]); the right
 #: handle's are their mirror images (x -> -x).
 PAPER_TARGETS_LEFT_MM = ((-400.0, 200.0), (-230.0, 50.0))
+#: The paper's reach targets of each handle (Miao et al. 2024, section 3.1), device frame [mm].
+PAPER_TARGETS_MM: dict[str, tuple[tuple[float, float], ...]] = {
+    "left": PAPER_TARGETS_LEFT_MM,
+    "right": tuple((-x, y) for x, y in PAPER_TARGETS_LEFT_MM),
+}
 REACH_TASKS = ("reach", "mirror_reach")
 TRACE_TASKS = ("trace", "mirror_trace")
 #: The largest |coordinate| of a target [mm] (the handles' travel is within +-1500 mm).

@@ -11,7 +11,9 @@ Rounds, with the paper's targets (left [-400, 200] and [-230, 50] mm, right mirr
   duration, then a rest of ``rest_s`` for the hand to settle;
 * ``task="trace"``: one tour of the workspace boundary per round, ``trace_inset_mm`` inside it
   (the subject's habit of staying clear of the edge), left anticlockwise as seen from above,
-  right mirrored, at ``trace_speed_mm_s``.
+  right mirrored, at ``trace_speed_mm_s``: 0.2 s at rest, the tour, then ``rest_s``.
+
+The rounds are planned as a session plans a phase of them (:mod:`rehabarm.session.plan`).
 
 The hard wall of the supervisor is the workspace boundary grown by the bench's
 ``limits.wall_margin_mm`` (:func:`rehabarm.control.tasks.core_bench`).
@@ -29,12 +31,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rehabarm import _core
-from rehabarm.control.tasks import core_bench, task_tuple, trace_path
+from rehabarm.control.devices import VirtualSubject
+from rehabarm.control.settings import FieldSettings
+from rehabarm.control.tasks import core_bench
 from rehabarm.errors import InputError
 from rehabarm.model.bench import Setup
 from rehabarm.model.subject import SIDES, Subject
 from rehabarm.model.workspace import Workspace, build_workspaces
-from rehabarm.session.protocol import PAPER_TARGETS_LEFT_MM
+from rehabarm.session.plan import plan_rounds, start_point
+from rehabarm.session.protocol import Phase, Protocol
 
 __all__ = ["CSV_COLUMNS", "SimResult", "simulate"]
 
@@ -109,59 +114,46 @@ def simulate(
 ) -> SimResult:
     """Simulate `rounds` rounds of `task` at fixed k and eta (module docstring).
 
+    The rounds are one phase of a protocol, checked and planned as a session's are
+    (:class:`~rehabarm.session.protocol.Phase`, :func:`~rehabarm.session.plan.plan_rounds`):
+    the same bounds, the same tasks, the same lengths.
+
     Parameters
     ----------
     fm_ue : float or {"left": ..., "right": ...}
-        Fugl-Meyer upper-extremity score of the virtual subject (66: healthy).
+        Fugl-Meyer upper-extremity score of the virtual subject (66: healthy); a number is
+        both sides'.
     setup : Setup
         The bench, the simulated robot's limits (``setup.limits``) among it: k at most its
         ``max_k``, the hard wall its ``wall_margin_mm`` beyond each workspace.
     workspaces : mapping side -> Workspace, optional
         Built from `subject` and `setup` (with `samples`) when not given.
+
+    Raises
+    ------
+    ConfigError
+        A value out of its phase's range (naming it, and the range), or a k over the bench's
+        ``max_k``.
     """
-    if task not in ("reach", "trace"):
+    phase: dict[str, Any] = {"name": "simulate", "rounds": rounds, "task": task, "k": k,
+                             "rest_s": rest_s}  # fmt: skip
+    if task == "reach":
+        phase.update(duration_s=duration_s, time_allowed=1.0)  # a round: the reach, the rest
+    elif task == "trace":
+        phase.update(trace_inset_mm=trace_inset_mm, trace_speed_mm_s=trace_speed_mm_s)
+    else:
         raise InputError(f"task = {task!r}: expected 'reach' or 'trace'")
-    if not (isinstance(rounds, int) and 1 <= rounds <= 10_000):
-        raise InputError(f"rounds = {rounds!r}: expected an integer in [1, 10000]")
-    for name, value, lo, hi in [
-        ("k", k, 0.0, setup.limits.max_k),
-        ("eta", eta, 1.0, 1e5),
-        ("duration_s", duration_s, 0.1, 60.0),
-        ("rest_s", rest_s, 0.0, 60.0),
-        ("trace_speed_mm_s", trace_speed_mm_s, 1.0, 1000.0),
-        ("trace_inset_mm", trace_inset_mm, 0.0, 200.0),
-    ]:
-        if not (np.isfinite(value) and lo <= value <= hi):
-            raise InputError(f"{name} = {value!r}: expected {lo:g} <= {name} <= {hi:g}")
-    scores = fm_ue if isinstance(fm_ue, Mapping) else {s: float(fm_ue) for s in SIDES}
+    protocol = Protocol(name="simulate", phases=[Phase.from_mapping(phase, "simulate")])
+    protocol.limits_on(setup.limits)  # k at most the bench's max_k
+    FieldSettings.from_mapping({"eta0_per_m2": eta}, "simulate eta")
+    virtual = VirtualSubject(fm_ue if isinstance(fm_ue, Mapping) else dict.fromkeys(SIDES, fm_ue))
     spaces = (
         dict(workspaces)
         if workspaces is not None
         else build_workspaces(subject, setup, samples=samples, seed=seed)
     )
-    start = []
-    tasks: dict[str, list[tuple]] = {s: [] for s in SIDES}
-    durations: list[float] = []
-    for side in SIDES:
-        mirror = np.array([1.0 if side == "left" else -1.0, 1.0])
-        a, b = (np.asarray(p) * mirror * 1e-3 for p in PAPER_TARGETS_LEFT_MM)
-        if task == "reach":
-            first = a
-            for r in range(rounds):
-                frm, to = (a, b) if r % 2 == 0 else (b, a)
-                tasks[side].append(task_tuple("reach", np.array([frm, to]), duration_s, 0.0))
-        else:
-            path = trace_path(spaces[side], trace_inset_mm * 1e-3, clockwise=(side == "right"))
-            first = path[0]
-            for _ in range(rounds):
-                tasks[side].append(task_tuple("trace", path, trace_speed_mm_s * 1e-3, 0.2))
-        start.append([float(first[0]), float(first[1]), setup.plane_z_m])
-    for r in range(rounds):
-        if task == "reach":
-            durations.append(duration_s + rest_s)
-        else:
-            length = max(len(tasks[s][r][1]) for s in SIDES) * 0.01  # segments of 10 mm
-            durations.append(0.2 + length / (trace_speed_mm_s * 1e-3) + rest_s)
+    planned = plan_rounds(protocol, spaces)
+    start = [[*start_point(planned[0].tasks[h]), setup.plane_z_m] for h in range(2)]
     bench = core_bench(spaces, setup, setup.limits.wall_margin_mm)
     out: dict[str, Any] = _core.simulate(
         bench["boundaries"],
@@ -169,12 +161,12 @@ def simulate(
         bench["walls"],
         bench["travel_m"],
         start,
-        tasks["left"],
-        tasks["right"],
-        durations,
+        [r.tasks[0] for r in planned],
+        [r.tasks[1] for r in planned],
+        [r.duration_s for r in planned],
         [k, k],
         [eta, eta],
-        [scores["left"], scores["right"]],
+        [virtual.fm_ue[s] for s in SIDES],
         seed,
         setup.limits.core(),
     )

@@ -7,7 +7,6 @@ import json
 from pathlib import Path
 from typing import Annotated
 
-import numpy as np
 import typer
 
 from rehabarm.apps.cli.common import (
@@ -55,7 +54,7 @@ def workspace(
     if as_json:
         typer.echo(json.dumps(workspaces_document(spaces)))
         return
-    from rehabarm.report.plots import PAPER_TARGETS_MM
+    from rehabarm.session.protocol import PAPER_TARGETS_MM
 
     typer.echo(f"subject {subj.height_mm:g} mm, handle plane z = {stp.plane_z_m * 1e3:g} mm")
     for side in SIDES:
@@ -96,7 +95,7 @@ def field(
     save(plot_field(repulsive, workspace=space), plot)
     typer.echo(
         f"{side} field: eta = {repulsive.eta:g} 1/m^2, d0 = {d0_mm:g} mm, peak force "
-        f"{repulsive.gain_nm * np.sqrt(2 * repulsive.eta) * np.exp(-0.5):.2f} N at "
+        f"{repulsive.peak_force_n:.2f} N at "
         f"{repulsive.peak_distance_m * 1e3:.1f} mm from the boundary; maximum force-line "
         f"curvature at {max_curvature_distance_m(repulsive) * 1e3:.1f} mm (Eq 10)"
     )

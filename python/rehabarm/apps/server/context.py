@@ -22,7 +22,7 @@ from rehabarm.model.bench import Setup
 from rehabarm.model.subject import Subject
 from rehabarm.model.workspace import Workspace, build_workspaces
 from rehabarm.session.protocol import (
-    PAPER_TARGETS_LEFT_MM,
+    PAPER_TARGETS_MM,
     ProtocolSource,
     builtin_protocols,
     read_protocol,
@@ -128,8 +128,7 @@ class Context:
 
     @staticmethod
     def targets_mm() -> dict[str, list[list[float]]]:
-        left = [list(p) for p in PAPER_TARGETS_LEFT_MM]
-        return {"left": left, "right": [[-x, y] for x, y in left]}
+        return {side: [list(p) for p in points] for side, points in PAPER_TARGETS_MM.items()}
 
     # -- sessions ---------------------------------------------------------------------------
     def session_info(self, session_id: int) -> Any:
