@@ -1,15 +1,15 @@
 //! The loop thread: the controller ticked at a fixed rate, lock-free rings to the session layer.
 //!
 //! `spawn` moves a [`Controller`] and a [`Device`] into a thread that ticks in one of three
-//! modes:
+//! modes ([`Mode`]):
 //!
-//! * **real time** (the default): at `rate_hz` on absolute deadlines of the monotonic clock
+//! * **real time** ([`Mode::Realtime`], the default): at `rate_hz` on absolute deadlines of the monotonic clock
 //!   (`clock_nanosleep` with `TIMER_ABSTIME` until `spin_s` before the deadline, then a spin),
 //!   with FIFO priority where the OS grants it (the report says whether it did); an overrun
 //!   moves the next deadline instead of catching up in a burst;
-//! * **free** (`as_fast_as_possible`): back to back, the loop's clock advancing by the nominal
+//! * **free** ([`Mode::Free`]): back to back, the loop's clock advancing by the nominal
 //!   period each tick (simulation);
-//! * **stepped** (`as_fast_as_possible` and `stepped`): as fast as possible, but only as many
+//! * **stepped** ([`Mode::Stepped`]): as fast as possible, but only as many
 //!   ticks as the session layer has granted ([`LoopCommand::Grant`]); in between, the thread
 //!   parks. A grant stands for the session layer's heartbeat, and a full telemetry ring makes
 //!   the loop wait instead of dropping: a simulated session is deterministic and in step with
@@ -106,6 +106,27 @@ pub struct Answer {
 /// The loop's answer to an answered command: the state after it and when, or why not.
 pub type LoopReply = Result<Answer, CoreError>;
 
+/// How the loop paces its ticks (module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Mode {
+    /// At `rate_hz` on absolute deadlines of the monotonic clock, the loop's clock the
+    /// monotonic clock less the start.
+    #[default]
+    Realtime,
+    /// Back to back, the loop's clock advancing by the period each tick (simulation).
+    Free,
+    /// As [`Mode::Free`], but only as many ticks as granted ([`LoopCommand::Grant`]); a full
+    /// telemetry ring makes the loop wait instead of dropping.
+    Stepped,
+}
+
+impl Mode {
+    /// Whether the ticks run back to back on a clock of nominal periods (free and stepped).
+    pub fn as_fast_as_possible(self) -> bool {
+        !matches!(self, Mode::Realtime)
+    }
+}
+
 /// How the loop runs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LoopConfig {
@@ -113,10 +134,8 @@ pub struct LoopConfig {
     pub rate_hz: f64,
     /// Spin this long before each deadline instead of sleeping [s].
     pub spin_s: f64,
-    /// Tick back to back, the clock advancing by the period each tick (simulation).
-    pub as_fast_as_possible: bool,
-    /// With `as_fast_as_possible`: only as many ticks as granted (module docs).
-    pub stepped: bool,
+    /// How the ticks are paced (default real time).
+    pub mode: Mode,
     /// Ask the OS for real-time (FIFO) priority.
     pub realtime_priority: bool,
     /// Lock the process's memory (mlockall) so that no page fault delays a tick.
@@ -132,8 +151,7 @@ impl Default for LoopConfig {
         LoopConfig {
             rate_hz: 1000.0,
             spin_s: 100e-6,
-            as_fast_as_possible: false,
-            stepped: false,
+            mode: Mode::Realtime,
             realtime_priority: true,
             lock_memory: false,
             max_ticks: 0,
@@ -369,13 +387,6 @@ pub fn spawn<D: Device + Send + 'static>(
             expected: "0 < rate_hz <= 100000 [Hz]",
         });
     }
-    if config.stepped && !config.as_fast_as_possible {
-        return Err(CoreError::InvalidParameter {
-            name: "stepped",
-            value: 1.0,
-            expected: "stepped only with as_fast_as_possible",
-        });
-    }
     let (commands, inbox) = RingBuffer::<LoopCommand>::new(1024);
     let (outbox, telemetry) = RingBuffer::<TickSample>::new(config.telemetry_capacity.max(16));
     let (fault_out, faults) = RingBuffer::<FaultEvent>::new(256);
@@ -391,7 +402,9 @@ pub fn spawn<D: Device + Send + 'static>(
     let join = std::thread::Builder::new()
         .name("rehabarm-loop".into())
         .spawn(move || {
-            let realtime = if config.realtime_priority && !config.as_fast_as_possible {
+            let stepped = config.mode == Mode::Stepped;
+            let as_fast_as_possible = config.mode.as_fast_as_possible();
+            let realtime = if config.realtime_priority && !as_fast_as_possible {
                 realtime_priority()
             } else {
                 Err("not asked for".to_string())
@@ -413,7 +426,7 @@ pub fn spawn<D: Device + Send + 'static>(
             let mut dropped = 0u64;
             let mut now_s = 0.0;
             loop {
-                if config.stepped && rings.granted == 0 {
+                if stepped && rings.granted == 0 {
                     if rings.drain(&mut controller, &mut device, now_s) {
                         break;
                     }
@@ -423,18 +436,18 @@ pub fn spawn<D: Device + Send + 'static>(
                     }
                 }
                 let began_ns = clock::now_ns();
-                now_s = if config.as_fast_as_possible {
+                now_s = if as_fast_as_possible {
                     ticks as f64 * nominal_s
                 } else {
                     (began_ns - start_ns) as f64 * 1e-9
                 };
-                if config.stepped {
+                if stepped {
                     controller.supervisor().heartbeat(now_s); // a grant stands for it
                     rings.granted -= 1;
                 }
                 let began = Instant::now();
                 let (sample, fault) = controller.tick(&mut device, now_s);
-                if config.stepped {
+                if stepped {
                     let mut pending = sample;
                     while let Err(rtrb::PushError::Full(back)) = rings.outbox.push(pending) {
                         if matches!(rings.inbox.peek(), Ok(LoopCommand::Shutdown)) {
@@ -456,7 +469,7 @@ pub fn spawn<D: Device + Send + 'static>(
                 if shutdown {
                     break;
                 }
-                if config.as_fast_as_possible {
+                if as_fast_as_possible {
                     stats.record(began.elapsed().as_secs_f64());
                 } else {
                     if let Some(previous) = last_began_ns {

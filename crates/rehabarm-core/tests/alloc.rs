@@ -16,7 +16,7 @@ use common::TestRobot;
 use rehabarm_core::admittance::step;
 use rehabarm_core::{
     repulsive, spawn, AxisParams, AxisState, CoreError, CouplingParams, Device, DeviceCommand,
-    DeviceSample, FieldParams, HandleSample, LoopCommand, LoopConfig, Polygon, Supervisor,
+    DeviceSample, FieldParams, HandleSample, LoopCommand, LoopConfig, Mode, Polygon, Supervisor,
 };
 
 struct Counting;
@@ -205,8 +205,7 @@ fn the_loop_thread_neither_allocates_nor_frees_between_ticks() {
         frees: Arc::clone(&fr),
     };
     let config = LoopConfig {
-        as_fast_as_possible: true,
-        stepped: true,
+        mode: Mode::Stepped,
         telemetry_capacity: 1024,
         ..LoopConfig::default()
     };

@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 use common::TestRobot;
 use rehabarm_core::{
     spawn, Answer, Controller, CoreError, Device, DeviceCommand, DeviceSample, FaultCause,
-    LoopCommand, LoopConfig, LoopHandle, LoopReply, PeriodStats, SafetyLimits, SafetyState,
+    LoopCommand, LoopConfig, LoopHandle, LoopReply, Mode, PeriodStats, SafetyLimits, SafetyState,
 };
 
 fn controller() -> Controller {
@@ -39,11 +39,11 @@ fn period_statistics() {
 }
 
 #[test]
-fn as_fast_as_possible_with_commands_and_telemetry() {
+fn free_with_commands_and_telemetry() {
     let mut robot = TestRobot::new();
     robot.force[0] = [2.0, 0.0, 0.0];
     let config = LoopConfig {
-        as_fast_as_possible: true,
+        mode: Mode::Free,
         // long enough that Arm and Start arrive on any machine (the session watchdog trips
         // after 5 s of loop time without heartbeats: only the 1000 ticks after the start count)
         max_ticks: 200_000,
@@ -102,7 +102,7 @@ fn real_time_at_1_khz() {
 #[test]
 fn estop_through_the_ring_faults_at_once() {
     let config = LoopConfig {
-        as_fast_as_possible: false,
+        mode: Mode::Realtime,
         max_ticks: 300,
         ..LoopConfig::default()
     };
@@ -188,8 +188,7 @@ fn stepped_runs_exactly_the_granted_ticks_and_never_drops() {
         log: Arc::clone(&log),
     };
     let config = LoopConfig {
-        as_fast_as_possible: true,
-        stepped: true,
+        mode: Mode::Stepped,
         telemetry_capacity: 16, // the smallest ring, drained slowly below
         ..LoopConfig::default()
     };
@@ -286,18 +285,10 @@ fn stepped_runs_exactly_the_granted_ticks_and_never_drops() {
 }
 
 #[test]
-fn stepped_only_with_as_fast_as_possible() {
-    let config = LoopConfig {
-        stepped: true,
-        ..LoopConfig::default()
-    };
-    assert!(matches!(
-        spawn(controller(), TestRobot::new(), config),
-        Err(CoreError::InvalidParameter {
-            name: "stepped",
-            ..
-        })
-    ));
+fn the_default_mode_is_real_time() {
+    assert_eq!(LoopConfig::default().mode, Mode::Realtime);
+    assert!(!Mode::Realtime.as_fast_as_possible());
+    assert!(Mode::Free.as_fast_as_possible() && Mode::Stepped.as_fast_as_possible());
 }
 
 #[test]

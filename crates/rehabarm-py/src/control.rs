@@ -15,7 +15,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use rehabarm_core::{
     spawn, Answer, CoreError, CouplingParams, FaultCause, FaultEvent, LoopCommand, LoopConfig,
-    LoopReply, LoopReport, PeriodStats, TickSample, UdpDevice,
+    LoopReply, LoopReport, Mode, PeriodStats, TickSample, UdpDevice,
 };
 use rehabarm_sim::{SimDevice, Task};
 use rtrb::{Consumer, Producer};
@@ -43,7 +43,7 @@ pub struct ControlLoop {
     telemetry: Mutex<TelemetrySide>,
     join: Mutex<Option<JoinHandle<LoopReport>>>,
     thread: std::thread::Thread,
-    stepped: bool,
+    mode: Mode,
 }
 
 fn input_error(py: Python<'_>, message: String) -> PyErr {
@@ -93,17 +93,7 @@ impl ControlLoop {
         telemetry_capacity: usize,
         effort_n: Option<f64>,
     ) -> PyResult<Self> {
-        let (as_fast_as_possible, stepped) = match mode {
-            "realtime" => (false, false),
-            "free" => (true, false),
-            "stepped" => (true, true),
-            _ => {
-                return Err(input_error(
-                    py,
-                    format!("mode {mode:?}: expected 'realtime', 'stepped' or 'free'"),
-                ))
-            }
-        };
+        let mode = loop_mode(py, mode)?;
         let bench = Bench::new(py, boundaries, references, walls, travel_m)?;
         let settings = LoopSettings {
             mass_kg,
@@ -120,8 +110,7 @@ impl ControlLoop {
             .with_coupling(params);
         let config = LoopConfig {
             rate_hz,
-            as_fast_as_possible,
-            stepped,
+            mode,
             realtime_priority,
             lock_memory,
             telemetry_capacity,
@@ -178,7 +167,7 @@ impl ControlLoop {
             }),
             join: Mutex::new(Some(handle.join)),
             thread,
-            stepped,
+            mode,
         })
     }
 
@@ -237,7 +226,7 @@ impl ControlLoop {
     /// Stepped mode: run `ticks` more ticks and return their telemetry (columns of
     /// rehabarm.records.SAMPLE_SCHEMA without round). Releases the GIL while it waits.
     fn advance<'py>(&self, py: Python<'py>, ticks: u64) -> PyResult<Bound<'py, PyDict>> {
-        if !self.stepped {
+        if self.mode != Mode::Stepped {
             return Err(input_error(py, "advance: only in mode 'stepped'".into()));
         }
         self.send(py, LoopCommand::Grant { ticks })?;
@@ -423,6 +412,19 @@ impl ControlLoop {
             Ok(Err(e)) => Err(refusal(py, e)),
             Err(message) => Err(loop_error(py, message)),
         }
+    }
+}
+
+/// The loop's mode as Python names it.
+fn loop_mode(py: Python<'_>, mode: &str) -> PyResult<Mode> {
+    match mode {
+        "realtime" => Ok(Mode::Realtime),
+        "free" => Ok(Mode::Free),
+        "stepped" => Ok(Mode::Stepped),
+        _ => Err(input_error(
+            py,
+            format!("mode {mode:?}: expected 'realtime', 'stepped' or 'free'"),
+        )),
     }
 }
 
