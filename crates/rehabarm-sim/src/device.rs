@@ -7,7 +7,8 @@
 
 use rehabarm_core::{CoreError, Device, DeviceCommand, DeviceSample, HandleSample};
 
-use crate::subject::{StepMemo, Task, VirtualSubject};
+use crate::step_memo::StepMemo;
+use crate::subject::{Task, VirtualSubject};
 
 /// The simulated robot and subject.
 #[derive(Debug, Clone)]

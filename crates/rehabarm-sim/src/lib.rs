@@ -4,6 +4,7 @@
 pub mod device;
 pub mod emulator;
 pub mod run;
+mod step_memo;
 pub mod subject;
 
 pub use device::SimDevice;

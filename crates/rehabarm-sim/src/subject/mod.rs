@@ -43,6 +43,13 @@ use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use rand_pcg::Pcg64Mcg;
 
+use crate::step_memo::StepMemo;
+
+mod effort;
+
+pub use effort::EFFORT_MEMORY;
+use effort::{EffortMemory, ReachKey};
+
 /// Parameters of one side of a virtual subject: immutable.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SubjectParams {
@@ -154,65 +161,8 @@ pub enum Task {
 
 const HISTORY: usize = 4096;
 
-/// Slots of a [`StepMemo`] (a power of two).
-const MEMO_SLOTS: usize = 64;
-
-/// What depends on the time step alone (an `exp`, a `sincos`), remembered per exact step.
-///
-/// A steady clock's steps differ in their last bits (`t_k - t_(k-1)` with `t_k = k dt`: a few
-/// dozen distinct values in a day of ticks), so a value cached for the last step only is
-/// recomputed nearly every tick. This table keeps one value per step's bit pattern (a hashed
-/// slot; a collision recomputes): what it returns is bit for bit what computing it would
-/// return, at the cost of a lookup.
-#[derive(Debug, Clone)]
-pub(crate) struct StepMemo<T: Copy> {
-    keys: [u64; MEMO_SLOTS],
-    values: [T; MEMO_SLOTS],
-}
-
-impl<T: Copy> StepMemo<T> {
-    /// An empty table (`fill` only fills the slots; no key matches them).
-    pub(crate) fn new(fill: T) -> Self {
-        StepMemo {
-            keys: [f64::NAN.to_bits(); MEMO_SLOTS],
-            values: [fill; MEMO_SLOTS],
-        }
-    }
-
-    /// `compute(dt)`, from the table when this exact `dt` was seen (a NaN never is).
-    ///
-    /// Real-time safe.
-    pub(crate) fn get(&mut self, dt: f64, compute: impl FnOnce(f64) -> T) -> T {
-        let bits = dt.to_bits();
-        // Fibonacci hashing: the top bits of the product depend on every bit of the step
-        let slot = (bits.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 58) as usize % MEMO_SLOTS;
-        if self.keys[slot] == bits && !dt.is_nan() {
-            return self.values[slot];
-        }
-        let value = compute(dt);
-        self.keys[slot] = bits;
-        self.values[slot] = value;
-        value
-    }
-}
-
 /// One remembered moment: time [s], position [m], velocity [m/s], force applied [N].
 type Moment = (f64, [f64; 2], [f64; 2], [f64; 2]);
-
-/// Reach tasks whose effort a subject remembers.
-pub const EFFORT_MEMORY: usize = 8;
-
-/// A reach task as the subject tells tasks apart: start, target [m] and desired duration [s].
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct ReachKey([f64; 5]);
-
-impl ReachKey {
-    /// The same task: targets within 1 mm, desired durations within 1 %.
-    fn same(&self, other: &ReachKey) -> bool {
-        let (a, b) = (self.0, other.0);
-        (0..4).all(|i| (a[i] - b[i]).abs() < 1e-3) && (a[4] / b[4] - 1.0).abs() < 0.01
-    }
-}
 
 /// One side of a virtual subject: its parameters, its task and its changing state.
 #[derive(Debug, Clone)]
@@ -234,8 +184,7 @@ pub struct VirtualSubject {
     felt: [f64; 2],
     // the reach under way, and the speed per newton the last reaches of each task gave
     reach: Option<ReachKey>,
-    memory: [(ReachKey, f64); EFFORT_MEMORY],
-    remembered: usize,
+    memory: EffortMemory,
     // the noise's decay and gain and the tremor's rotation, per time step
     step_cache: Box<StepMemo<(f64, f64, [f64; 2])>>,
     tremor: [[f64; 2]; 2],
@@ -270,8 +219,7 @@ impl VirtualSubject {
             reach_duration_s: f64::NAN,
             felt: [0.0; 2],
             reach: None,
-            memory: [(ReachKey([f64::NAN; 5]), 0.0); EFFORT_MEMORY],
-            remembered: 0,
+            memory: EffortMemory::new(),
             step_cache: Box::new(StepMemo::new((0.0, 0.0, [1.0, 0.0]))),
             tremor: [
                 [tremor_phase[0].cos(), tremor_phase[0].sin()],
@@ -293,7 +241,7 @@ impl VirtualSubject {
         self.cumulative.clear();
         if let (Some(done), true) = (self.reach.take(), self.felt[1] > 0.0) {
             let k = (self.felt[0] / self.felt[1]).clamp(1e-3, 1.0);
-            self.remember(done, k);
+            self.memory.remember(done, k);
         }
         self.felt = [0.0; 2];
         if let Task::Reach {
@@ -303,8 +251,8 @@ impl VirtualSubject {
             ..
         } = &task
         {
-            let key = ReachKey([from[0], from[1], to[0], to[1], *duration_s]);
-            self.reach_duration_s = match self.recall(&key) {
+            let key = ReachKey::new(*from, *to, *duration_s);
+            self.reach_duration_s = match self.memory.recall(&key) {
                 Some(k_plan) => {
                     let length = ((to[0] - from[0]).powi(2) + (to[1] - from[1]).powi(2)).sqrt();
                     duration_s.max(1.875 * length / (k_plan * self.params.effort_n))
@@ -323,30 +271,6 @@ impl VirtualSubject {
             }
         }
         self.task = task;
-    }
-
-    /// The speed per newton the last reach of this task gave, if the subject remembers it.
-    fn recall(&self, key: &ReachKey) -> Option<f64> {
-        self.memory[..self.remembered]
-            .iter()
-            .find(|(k, _)| k.same(key))
-            .map(|(_, v)| *v)
-    }
-
-    /// Remember `k` for the task `key`: in its slot, or in place of the oldest.
-    fn remember(&mut self, key: ReachKey, k: f64) {
-        let n = self.remembered;
-        let slot = match self.memory[..n].iter().position(|(m, _)| m.same(&key)) {
-            Some(i) => i,
-            None if n < EFFORT_MEMORY => {
-                self.remembered += 1;
-                n
-            }
-            None => EFFORT_MEMORY - 1,
-        };
-        // the newest first: shift the others down, then write it at the top
-        self.memory.copy_within(0..slot, 1);
-        self.memory[0] = (key, k);
     }
 
     /// Make room for paths of up to `points` points, so that later tasks never allocate.
