@@ -10,6 +10,7 @@ use pyo3::types::PyDict;
 use rehabarm_core::{repulsive, CoreError, FieldParams, Polygon};
 
 mod control;
+mod convert;
 mod csv;
 mod sim;
 
