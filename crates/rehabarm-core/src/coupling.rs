@@ -28,6 +28,15 @@ pub struct CouplingParams {
 }
 
 impl CouplingParams {
+    /// The coupling rehabarm runs with unless told otherwise: K = 200 N/m, B = 20 N s/m,
+    /// |F_c| capped at 15 N (`CouplingParams::default()`; Python's `CouplingSettings` states
+    /// the same, and a test holds it to this).
+    pub const DEFAULT: CouplingParams = CouplingParams {
+        stiffness_n_m: 200.0,
+        damping_ns_m: 20.0,
+        max_force_n: 15.0,
+    };
+
     /// Validate `K, B >= 0` and `0 < max_force_n`, all finite.
     pub fn new(stiffness_n_m: f64, damping_ns_m: f64, max_force_n: f64) -> Result<Self, CoreError> {
         let bad = |name, value, expected| CoreError::InvalidParameter {
@@ -61,12 +70,9 @@ impl CouplingParams {
 }
 
 impl Default for CouplingParams {
+    /// [`CouplingParams::DEFAULT`].
     fn default() -> Self {
-        CouplingParams {
-            stiffness_n_m: 200.0,
-            damping_ns_m: 20.0,
-            max_force_n: 15.0,
-        }
+        CouplingParams::DEFAULT
     }
 }
 

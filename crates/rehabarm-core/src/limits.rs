@@ -41,6 +41,10 @@ pub struct SafetyLimits {
 }
 
 impl SafetyLimits {
+    /// The output ramp rehabarm's supervisor runs with [s] ([`SafetyLimits::ramp_s`]): after a
+    /// start or a resume the output scale goes from 0 to 1 in 0.1 s.
+    pub const DEFAULT_RAMP_S: f64 = 0.1;
+
     /// Check that every limit is a finite positive number and every travel has min < max.
     pub fn validate(self) -> Result<Self, CoreError> {
         let positive = [

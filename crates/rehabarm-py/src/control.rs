@@ -19,7 +19,7 @@ use rehabarm_core::{
 use rehabarm_sim::{SimDevice, Task};
 use rtrb::{Consumer, Producer};
 
-use crate::convert::{columns, fault_dict, loop_mode, report_dict};
+use crate::convert::{columns, coupling_values, fault_dict, loop_mode, report_dict};
 use crate::sim::{subjects, task, Bench, LimitsArg, LoopSettings, TaskSpec};
 use crate::{core_error, raise};
 
@@ -62,7 +62,7 @@ impl ControlLoop {
                         device="sim", udp_local="127.0.0.1:0", udp_peer="127.0.0.1:9870",
                         schedule=Vec::new(), fm_ue=[66.0, 66.0], seed=0, mode="realtime",
                         rate_hz=1000.0, mass_kg=0.5, d0_m=0.1, gain_nm=1.0, ramp_s=0.1,
-                        coupling=[200.0, 20.0, 15.0], realtime_priority=true,
+                        coupling=coupling_values(&CouplingParams::DEFAULT), realtime_priority=true,
                         lock_memory=false, telemetry_capacity=65536, effort_n=None))]
     fn new(
         py: Python<'_>,
@@ -125,7 +125,7 @@ impl ControlLoop {
                     subjects(py, fm_ue, seed, effort_n)?,
                     start_m,
                     travel_m,
-                    0.002,
+                    SimDevice::DEFAULT_LAG_S,
                 )
                 .map_err(|e| core_error(py, e, ""))?
                 .with_schedule(rounds);

@@ -118,7 +118,7 @@ impl Bench {
             device_timeout_s: l.device_timeout_s,
             session_timeout_s: l.session_timeout_s,
             small_force_n: l.small_force_n,
-            ramp_s: 0.1,
+            ramp_s: SafetyLimits::DEFAULT_RAMP_S,
             walls: [Some(self.walls[0].clone()), Some(self.walls[1].clone())],
             travel_m: self.travel_m,
         };
@@ -218,7 +218,7 @@ pub fn simulate<'py>(
             limits,
         };
         let controller = bench.controller(&settings, k, eta)?;
-        let device = SimDevice::new(sides, start_m, travel_m, 0.002)?;
+        let device = SimDevice::new(sides, start_m, travel_m, SimDevice::DEFAULT_LAG_S)?;
         Ok((controller, device))
     };
     let (mut controller, mut device) = setup().map_err(|e| core_error(py, e, ""))?;
@@ -335,8 +335,8 @@ pub fn emulate<'py>(
         VirtualSubject::new(SubjectParams::healthy(), seed.wrapping_mul(2)),
         VirtualSubject::new(SubjectParams::healthy(), seed.wrapping_mul(2) + 1),
     ];
-    let sim =
-        SimDevice::new(subjects, start_m, travel_m, 0.002).map_err(|e| core_error(py, e, ""))?;
+    let sim = SimDevice::new(subjects, start_m, travel_m, SimDevice::DEFAULT_LAG_S)
+        .map_err(|e| core_error(py, e, ""))?;
     let socket = std::net::UdpSocket::bind((host.as_str(), port)).map_err(|e| {
         raise(
             py,

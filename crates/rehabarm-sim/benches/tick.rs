@@ -37,7 +37,7 @@ fn setup() -> (Controller, SimDevice) {
         device_timeout_s: 0.02,
         session_timeout_s: 1.0,
         small_force_n: 3.0,
-        ramp_s: 0.1,
+        ramp_s: SafetyLimits::DEFAULT_RAMP_S,
         walls: [Some(poly(-0.33, 0.33)), Some(poly(0.33, 0.33))],
         travel_m: travel,
     };
@@ -55,8 +55,13 @@ fn setup() -> (Controller, SimDevice) {
         VirtualSubject::new(SubjectParams::healthy(), 1),
         VirtualSubject::new(SubjectParams::healthy(), 2),
     ];
-    let device =
-        SimDevice::new(subjects, [[-0.4, 0.2, 0.0], [0.4, 0.2, 0.0]], travel, 0.002).unwrap();
+    let device = SimDevice::new(
+        subjects,
+        [[-0.4, 0.2, 0.0], [0.4, 0.2, 0.0]],
+        travel,
+        SimDevice::DEFAULT_LAG_S,
+    )
+    .unwrap();
     (
         Controller::new(config, Supervisor::new(limits).unwrap()).unwrap(),
         device,

@@ -36,6 +36,11 @@ fn shift(task: &mut Task, by_s: f64) {
 }
 
 impl SimDevice {
+    /// The lag rehabarm's simulated robot runs with [s] (the `lag_s` of [`SimDevice::new`]):
+    /// a servo of 2 ms, as `rehabarm simulate`, a simulated `ControlLoop` and the emulator
+    /// run it.
+    pub const DEFAULT_LAG_S: f64 = 0.002;
+
     /// Handles start at `start_m`; travel per handle rows x, y, z (min, max) [m].
     pub fn new(
         subjects: [VirtualSubject; 2],
