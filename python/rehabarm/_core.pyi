@@ -9,6 +9,7 @@ __all__ = [
     "ControlLoop",
     "RepulsiveField",
     "__version__",
+    "core_defaults",
     "core_version",
     "emulate",
     "fault_causes",
@@ -23,6 +24,9 @@ def core_version() -> str:
 
 def fault_causes() -> list[str]:
     """The names of the supervisor's fault causes, in the order of its checks."""
+
+def core_defaults() -> dict[str, float]:
+    """The core's named defaults (SI units in the name), for the settings that must agree."""
 
 @final
 class RepulsiveField:

@@ -1,11 +1,15 @@
-"""The compiled core is importable from the installed package and matches its version."""
+"""The compiled core is importable from the installed package, matches its version, and its
+named defaults are those the Python settings state."""
 
 from __future__ import annotations
 
 import importlib
+import math
 from pathlib import Path
 
 import rehabarm
+from rehabarm import _core
+from rehabarm.control.settings import CouplingSettings
 
 
 def test_core_imports_from_the_installed_package() -> None:
@@ -29,3 +33,26 @@ def test_public_api_names_resolve() -> None:
     missing = [name for name in rehabarm.__all__ if not hasattr(rehabarm, name)]
     assert missing == []
     assert rehabarm.__all__ == sorted(rehabarm.__all__, key=lambda n: (not n.isupper(), n))
+
+
+def python_defaults() -> dict[str, float]:
+    """The Python settings' defaults that the core states too, under the core's names."""
+    coupling = CouplingSettings()
+    return {
+        "coupling_stiffness_n_m": coupling.stiffness_n_m,
+        "coupling_damping_ns_m": coupling.damping_ns_m,
+        "coupling_max_force_n": coupling.max_force_n,
+    }
+
+
+def test_core_defaults_are_named_finite_numbers() -> None:
+    core = _core.core_defaults()
+    assert {"coupling_stiffness_n_m", "supervisor_ramp_s", "sim_lag_s"} <= set(core)
+    assert all(isinstance(v, float) and math.isfinite(v) for v in core.values())
+
+
+def test_python_settings_agree_with_the_core_defaults() -> None:
+    core = _core.core_defaults()
+    ours = python_defaults()
+    assert set(ours) <= set(core), f"names the core does not state: {set(ours) - set(core)}"
+    assert {name: core[name] for name in ours} == ours

@@ -3,11 +3,14 @@
 //! This crate only translates: arrays are checked here (shapes) and handed to `rehabarm-core`,
 //! whose one error type is mapped once, in [`core_error`], to the `rehabarm.errors` tree.
 
+use std::collections::BTreeMap;
+
 use numpy::ndarray::{Array1, Array2};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use rehabarm_core::{repulsive, CoreError, FieldParams, Polygon};
+use rehabarm_core::{repulsive, CoreError, CouplingParams, FieldParams, Polygon, SafetyLimits};
+use rehabarm_sim::SimDevice;
 
 mod control;
 mod convert;
@@ -295,12 +298,29 @@ fn fault_causes() -> Vec<&'static str> {
     rehabarm_core::FaultCause::NAMES.to_vec()
 }
 
+/// The core's named defaults, by name (SI units in the name), for the Python settings that
+/// must agree with them: the coupling's spring-damper (`coupling_*`, `CouplingParams::DEFAULT`),
+/// the supervisor's output ramp (`supervisor_ramp_s`) and the simulated robot's lag
+/// (`sim_lag_s`).
+#[pyfunction]
+fn core_defaults() -> BTreeMap<&'static str, f64> {
+    let coupling = CouplingParams::DEFAULT;
+    BTreeMap::from([
+        ("coupling_stiffness_n_m", coupling.stiffness_n_m),
+        ("coupling_damping_ns_m", coupling.damping_ns_m),
+        ("coupling_max_force_n", coupling.max_force_n),
+        ("supervisor_ramp_s", SafetyLimits::DEFAULT_RAMP_S),
+        ("sim_lag_s", SimDevice::DEFAULT_LAG_S),
+    ])
+}
+
 /// The `rehabarm._core` extension module.
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", rehabarm_core::VERSION)?;
     m.add_function(wrap_pyfunction!(core_version, m)?)?;
     m.add_function(wrap_pyfunction!(fault_causes, m)?)?;
+    m.add_function(wrap_pyfunction!(core_defaults, m)?)?;
     m.add_class::<RepulsiveField>()?;
     m.add_class::<control::ControlLoop>()?;
     m.add_function(wrap_pyfunction!(sim::simulate, m)?)?;
