@@ -7,6 +7,8 @@ use super::{sub, Point2};
 /// A pseudo-angle of a non-zero direction in [0, 4): monotonic in the true angle, a half
 /// turn is exactly 2, and it costs a division where `atan2` costs tens of nanoseconds (the
 /// "diamond angle"). The angular index only needs the order of directions, not their angles.
+///
+/// Real-time safe.
 pub(super) fn pseudo_angle(v: Point2) -> f64 {
     let (x, y) = (v[0], v[1]);
     if y >= 0.0 {
@@ -94,12 +96,16 @@ impl EdgeIndex {
     }
 
     /// The bin of a pseudo-angle in [0, 6) (a direction, or the opposite one: plus 2).
+    ///
+    /// Real-time safe.
     pub(super) fn bin_of(&self, pseudo: f64) -> usize {
         // non-negative, so truncation is floor; bins is a power of two
         ((pseudo * 0.25 * self.bins as f64) as usize) & (self.bins - 1)
     }
 
-    /// The edges listed under `bin`.
+    /// The edges listed under `bin`, a bin of [`EdgeIndex::bin_of`].
+    ///
+    /// Real-time safe.
     pub(super) fn bin_edges(&self, bin: usize) -> &[u32] {
         let (lo, hi) = (self.offsets[bin] as usize, self.offsets[bin + 1] as usize);
         self.edges.get(lo..hi).unwrap_or(&[])

@@ -132,6 +132,7 @@ impl Polygon {
         self.area
     }
 
+    /// Edge `i`: from vertex `i` to the next. Real-time safe.
     pub(super) fn edge(&self, i: usize) -> (Point2, Point2) {
         (
             self.vertices[i],

@@ -10,7 +10,7 @@ pub const EFFORT_MEMORY: usize = 8;
 pub(super) struct ReachKey([f64; 5]);
 
 impl ReachKey {
-    /// The task of a reach from `from` to `to` in `duration_s`.
+    /// The task of a reach from `from` to `to` in `duration_s`. Real-time safe.
     pub(super) fn new(from: [f64; 2], to: [f64; 2], duration_s: f64) -> Self {
         ReachKey([from[0], from[1], to[0], to[1], duration_s])
     }
@@ -40,6 +40,8 @@ impl EffortMemory {
     }
 
     /// The speed per newton the last reach of this task gave, if the subject remembers it.
+    ///
+    /// Real-time safe.
     pub(super) fn recall(&self, key: &ReachKey) -> Option<f64> {
         self.entries[..self.remembered]
             .iter()
@@ -48,6 +50,8 @@ impl EffortMemory {
     }
 
     /// Remember `k` for the task `key`: in its slot, or in place of the oldest.
+    ///
+    /// Real-time safe.
     pub(super) fn remember(&mut self, key: ReachKey, k: f64) {
         let n = self.remembered;
         let slot = match self.entries[..n].iter().position(|(m, _)| m.same(&key)) {
