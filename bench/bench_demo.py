@@ -25,7 +25,9 @@ from pathlib import Path
 import benchlib
 from rehabarm import Setup, Subject, _core, build_workspaces
 from rehabarm.apps.demo import DEMO_HEIGHTS_MM
-from rehabarm.control.tasks import core_bench
+from rehabarm.control.core_args import core_bench, core_controller, task_starts
+from rehabarm.control.devices import SimDevice
+from rehabarm.control.settings import LoopSettings
 from rehabarm.session.plan import plan_rounds
 from rehabarm.session.protocol import read_protocol
 
@@ -34,29 +36,23 @@ def simulation_alone(height_mm: float) -> tuple[float, float]:
     """Wall and simulated seconds of one subject's rounds through _core.simulate."""
     setup = Setup()
     spaces = build_workspaces(Subject(height_mm=height_mm), setup, samples=1_000_000, seed=0)
-    bench = core_bench(spaces, setup, setup.limits.wall_margin_mm)
     wall = simulated = 0.0
     for name in ("experiment1", "experiment2"):
         protocol = read_protocol(name).protocol
         rounds = plan_rounds(protocol, spaces)
         if name == "experiment2":  # the pre-training's rounds: as many again, same lengths
             rounds = rounds * (1 + protocol.difficulty.pretrain_rounds // len(rounds))
-        start = [[*r, setup.plane_z_m] for r in (t[1][0] for t in rounds[0].tasks)]
-        out = _core.simulate(
-            bench["boundaries"],
-            bench["references"],
-            bench["walls"],
-            bench["travel_m"],
-            start,
-            [r.tasks[0] for r in rounds],
-            [r.tasks[1] for r in rounds],
-            [r.duration_s for r in rounds],
-            [0.05, 0.05],
-            [400.0, 400.0],
-            [66.0, 66.0],
-            0,
-            setup.limits.core(),
-        )
+        bench = core_bench(
+            spaces, setup, setup.limits.wall_margin_mm,
+            task_starts(rounds[0].tasks, setup.plane_z_m),
+        )  # fmt: skip
+        controller = core_controller(
+            [0.05, 0.05], [400.0, 400.0], setup.limits,
+            protocol.field, protocol.coupling, LoopSettings(),
+        )  # fmt: skip
+        device = SimDevice()
+        plan = [(*r.tasks, r.duration_s) for r in rounds]
+        out = _core.simulate(bench, controller, device.subject, device.lag_s, plan)
         wall += out["sim_wall_s"]
         simulated += out["simulated_s"]
     return wall, simulated

@@ -1,6 +1,7 @@
 """Type stubs of the compiled core, rehabarm._core (checked by mypy.stubtest in make test)."""
 
-from typing import Any, final
+from collections.abc import Mapping, Sequence
+from typing import Any, Protocol, final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -18,6 +19,22 @@ __all__ = [
 ]
 
 __version__: str
+
+class _Subject(Protocol):
+    """A virtual subject (rehabarm.control.devices.VirtualSubject)."""
+
+    @property
+    def fm_ue(self) -> Mapping[str, float]: ...
+    @property
+    def effort_n(self) -> float | None: ...
+    @property
+    def seed(self) -> int: ...
+
+class _Task(Protocol):
+    """A task of a round (rehabarm.control.tasks): its kind, reach, trace or rest."""
+
+    @property
+    def kind(self) -> str: ...
 
 def core_version() -> str:
     """Version of the compiled core; rehabarm refuses to import a core of another version."""
@@ -67,25 +84,11 @@ class RepulsiveField:
     ]: ...
 
 def simulate(
-    boundaries: tuple[NDArray[np.float64], NDArray[np.float64]],
-    references: list[list[float]],
-    walls: tuple[NDArray[np.float64], NDArray[np.float64]],
-    travel_m: list[list[list[float]]],
-    start_m: list[list[float]],
-    left: list[tuple[str, list[list[float]], float, float]],
-    right: list[tuple[str, list[list[float]], float, float]],
-    durations_s: list[float],
-    k: list[float],
-    eta: list[float],
-    fm_ue: list[float],
-    seed: int,
-    limits: dict[str, float],
-    dt_s: float = 0.001,
-    mass_kg: float = 0.5,
-    d0_m: float = 0.1,
-    gain_nm: float = 1.0,
-    ramp_s: float = 0.1,
-    effort_n: float | None = None,
+    bench: Mapping[str, Any],
+    controller: Mapping[str, Any],
+    subject: _Subject,
+    lag_s: float,
+    rounds: Sequence[tuple[_Task, _Task, float]],
 ) -> dict[str, Any]: ...
 def write_samples_csv(
     path: str,
@@ -125,32 +128,11 @@ class ControlLoop:
 
     def __new__(
         cls,
-        boundaries: tuple[NDArray[np.float64], NDArray[np.float64]],
-        references: list[list[float]],
-        walls: tuple[NDArray[np.float64], NDArray[np.float64]],
-        travel_m: list[list[list[float]]],
-        start_m: list[list[float]],
-        k: list[float],
-        eta: list[float],
-        limits: dict[str, float],
-        *,
-        device: str = "sim",
-        udp_local: str = "127.0.0.1:0",
-        udp_peer: str = "127.0.0.1:9870",
-        schedule: list[Any] = ...,
-        fm_ue: list[float] = ...,
-        seed: int = 0,
-        mode: str = "realtime",
-        rate_hz: float = 1000.0,
-        mass_kg: float = 0.5,
-        d0_m: float = 0.1,
-        gain_nm: float = 1.0,
-        ramp_s: float = 0.1,
-        coupling: list[float] = ...,
-        realtime_priority: bool = True,
-        lock_memory: bool = False,
-        telemetry_capacity: int = 65536,
-        effort_n: float | None = None,
+        bench: Mapping[str, Any],
+        controller: Mapping[str, Any],
+        device: object,
+        run: Mapping[str, Any],
+        schedule: Sequence[tuple[_Task, _Task]] = ...,
     ) -> ControlLoop: ...
     def command(self, name: str) -> str: ...
     def command_timed(self, name: str) -> tuple[str, float]: ...

@@ -25,7 +25,7 @@ from rehabarm import Setup, Subject, build_workspaces
 from rehabarm.control.devices import SimDevice, UdpDevice, VirtualSubject, parse_device
 from rehabarm.control.loop import ControlLoop, LoopReport
 from rehabarm.control.settings import FieldSettings
-from rehabarm.control.tasks import task_tuple
+from rehabarm.control.tasks import Reach
 from rehabarm.errors import CommandRefusedError, InputError
 from rehabarm.model.subject import SIDES
 from rehabarm.session.protocol import PAPER_TARGETS_MM
@@ -44,15 +44,17 @@ def spaces() -> dict:
     return build_workspaces(SUBJECT, Setup(), samples=50_000, seed=0)
 
 
-def reach_schedule(rounds: int, duration_s: float) -> tuple[list[tuple], list[list[float]]]:
+def reach_schedule(
+    rounds: int, duration_s: float
+) -> tuple[list[tuple[Reach, Reach]], list[list[float]]]:
     """The rounds of ``simulate(task="reach")``, as it builds them, and the handles' start."""
-    tasks: dict[str, list[tuple]] = {s: [] for s in SIDES}
+    tasks: dict[str, list[Reach]] = {s: [] for s in SIDES}
     start = []
     for side in SIDES:
         a, b = (np.asarray(p) * 1e-3 for p in PAPER_TARGETS_MM[side])
         for r in range(rounds):
             frm, to = (a, b) if r % 2 == 0 else (b, a)
-            tasks[side].append(task_tuple("reach", np.array([frm, to]), duration_s, 0.0))
+            tasks[side].append(Reach(frm, to, duration_s))
         start.append([float(a[0]), float(a[1]), Setup().plane_z_m])
     return list(zip(tasks["left"], tasks["right"], strict=True)), start
 

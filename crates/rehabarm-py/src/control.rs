@@ -9,18 +9,17 @@ use std::sync::Mutex;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use numpy::PyReadonlyArray2;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use rehabarm_core::{
-    spawn, Answer, CoreError, CouplingParams, FaultEvent, LoopCommand, LoopConfig, LoopReply,
-    LoopReport, Mode, TickSample, UdpDevice,
+    spawn, Answer, CoreError, FaultEvent, LoopCommand, LoopConfig, LoopReply, LoopReport, Mode,
+    TickSample, UdpDevice,
 };
-use rehabarm_sim::{SimDevice, Task};
 use rtrb::{Consumer, Producer};
 
-use crate::convert::{columns, coupling_values, fault_dict, loop_mode, report_dict};
-use crate::sim::{subjects, task, Bench, LimitsArg, LoopSettings, TaskSpec};
+use crate::args::{loop_mode, BenchArg, ControllerArg, DeviceArg, RunArg, TaskArg};
+use crate::convert::{columns, fault_dict, report_dict};
+use crate::sim::Bench;
 use crate::{core_error, raise};
 
 const ANSWER_TIMEOUT: Duration = Duration::from_secs(5);
@@ -55,83 +54,37 @@ fn loop_error(py: Python<'_>, message: &str) -> PyErr {
 
 #[pymethods]
 impl ControlLoop {
-    /// Start the loop (see rehabarm.control.ControlLoop for the arguments).
+    /// Start the loop on `device` (see rehabarm.control.ControlLoop for the arguments); the
+    /// simulated subject takes `schedule`'s tasks, a (left, right) pair a round.
     #[new]
-    #[allow(clippy::too_many_arguments)]
-    #[pyo3(signature = (boundaries, references, walls, travel_m, start_m, k, eta, limits, *,
-                        device="sim", udp_local="127.0.0.1:0", udp_peer="127.0.0.1:9870",
-                        schedule=Vec::new(), fm_ue=[66.0, 66.0], seed=0, mode="realtime",
-                        rate_hz=1000.0, mass_kg=0.5, d0_m=0.1, gain_nm=1.0, ramp_s=0.1,
-                        coupling=coupling_values(&CouplingParams::DEFAULT), realtime_priority=true,
-                        lock_memory=false, telemetry_capacity=65536, effort_n=None))]
+    #[pyo3(signature = (bench, controller, device, run, schedule=Vec::new()))]
     fn new(
         py: Python<'_>,
-        boundaries: (PyReadonlyArray2<'_, f64>, PyReadonlyArray2<'_, f64>),
-        references: [[f64; 2]; 2],
-        walls: (PyReadonlyArray2<'_, f64>, PyReadonlyArray2<'_, f64>),
-        travel_m: [[[f64; 2]; 3]; 2],
-        start_m: [[f64; 3]; 2],
-        k: [f64; 2],
-        eta: [f64; 2],
-        limits: LimitsArg,
-        device: &str,
-        udp_local: &str,
-        udp_peer: &str,
-        schedule: Vec<(TaskSpec, TaskSpec)>,
-        fm_ue: [f64; 2],
-        seed: u64,
-        mode: &str,
-        rate_hz: f64,
-        mass_kg: f64,
-        d0_m: f64,
-        gain_nm: f64,
-        ramp_s: f64,
-        coupling: [f64; 3],
-        realtime_priority: bool,
-        lock_memory: bool,
-        telemetry_capacity: usize,
-        effort_n: Option<f64>,
+        bench: BenchArg<'_>,
+        controller: ControllerArg,
+        device: DeviceArg,
+        run: RunArg,
+        schedule: Vec<(TaskArg, TaskArg)>,
     ) -> PyResult<Self> {
-        let mode = loop_mode(py, mode)?;
-        let bench = Bench::new(py, boundaries, references, walls, travel_m)?;
-        let settings = LoopSettings {
-            mass_kg,
-            d0_m,
-            gain_nm,
-            ramp_s,
-            limits,
-        };
-        let params = CouplingParams::new(coupling[0], coupling[1], coupling[2])
-            .map_err(|e| core_error(py, e, "coupling"))?;
-        let controller = bench
-            .controller(&settings, k, eta)
-            .map_err(|e| core_error(py, e, ""))?
-            .with_coupling(params);
+        let mode = loop_mode(py, &run.mode)?;
+        let bench = Bench::new(py, &bench)?;
         let config = LoopConfig {
-            rate_hz,
+            rate_hz: controller.tick.rate_hz,
             mode,
-            realtime_priority,
-            lock_memory,
-            telemetry_capacity,
+            realtime_priority: run.realtime_priority,
+            lock_memory: run.lock_memory,
             ..LoopConfig::default()
         };
+        let controller = bench
+            .controller(&controller)
+            .map_err(|e| core_error(py, e, ""))?;
         let handle = match device {
-            "sim" => {
-                let rounds = schedule
-                    .iter()
-                    .map(|(l, r)| Ok([task(py, l)?, task(py, r)?]))
-                    .collect::<PyResult<Vec<[Task; 2]>>>()?;
-                let sim = SimDevice::new(
-                    subjects(py, fm_ue, seed, effort_n)?,
-                    start_m,
-                    travel_m,
-                    SimDevice::DEFAULT_LAG_S,
-                )
-                .map_err(|e| core_error(py, e, ""))?
-                .with_schedule(rounds);
+            DeviceArg::Sim { subject, lag_s } => {
+                let rounds = schedule.into_iter().map(|(l, r)| [l.0, r.0]).collect();
+                let sim = bench.sim_device(py, &subject, lag_s)?.with_schedule(rounds);
                 spawn(controller, sim, config)
             }
-            "udp" => {
+            DeviceArg::Udp { local, peer } => {
                 let parse = |name: &str, text: &str| {
                     text.parse::<SocketAddr>().map_err(|_| {
                         input_error(
@@ -140,17 +93,11 @@ impl ControlLoop {
                         )
                     })
                 };
-                let local = parse("udp_local", udp_local)?;
-                let peer = parse("udp_peer", udp_peer)?;
+                let local = parse("udp_local", &local)?;
+                let peer = parse("udp_peer", &peer)?;
                 let udp = UdpDevice::connect(local, peer)
                     .map_err(|e| core_error(py, e, &format!("udp {local} -> {peer}")))?;
                 spawn(controller, udp, config)
-            }
-            _ => {
-                return Err(input_error(
-                    py,
-                    format!("device {device:?}: expected 'sim' or 'udp'"),
-                ))
             }
         }
         .map_err(|e| core_error(py, e, ""))?;

@@ -1,43 +1,13 @@
-//! The conversions of the loop's values to Python's: its mode from a name, the coupling's
-//! parameters as a list, its telemetry to columns, its faults and its report to dicts.
+//! The conversions of the loop's values to Python's: its telemetry to columns, its faults and
+//! its report to dicts.
 
 use numpy::ndarray::Array1;
 use numpy::IntoPyArray;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use rehabarm_core::{
-    CouplingParams, FaultCause, FaultEvent, LoopReport, Mode, PeriodStats, TickSample,
-};
-
-use crate::raise;
+use rehabarm_core::{FaultCause, FaultEvent, LoopReport, PeriodStats, TickSample};
 
 const SIDES: [&str; 2] = ["left", "right"];
-
-/// The loop's mode as Python names it.
-pub(crate) fn loop_mode(py: Python<'_>, mode: &str) -> PyResult<Mode> {
-    match mode {
-        "realtime" => Ok(Mode::Realtime),
-        "free" => Ok(Mode::Free),
-        "stepped" => Ok(Mode::Stepped),
-        _ => Err(raise(
-            py,
-            "InputError",
-            format!("mode {mode:?}: expected 'realtime', 'stepped' or 'free'"),
-            "",
-            &[],
-        )),
-    }
-}
-
-/// The coupling's parameters as Python gives them: [stiffness_n_m, damping_ns_m,
-/// max_force_n].
-pub(crate) fn coupling_values(params: &CouplingParams) -> [f64; 3] {
-    [
-        params.stiffness_n_m,
-        params.damping_ns_m,
-        params.max_force_n,
-    ]
-}
 
 /// How one column is read from a tick's telemetry.
 type Column<'a> = dyn Fn(&TickSample) -> f64 + 'a;

@@ -12,6 +12,7 @@ use pyo3::types::PyDict;
 use rehabarm_core::{repulsive, CoreError, CouplingParams, FieldParams, Polygon, SafetyLimits};
 use rehabarm_sim::SimDevice;
 
+mod args;
 mod control;
 mod convert;
 mod csv;

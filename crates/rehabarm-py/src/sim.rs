@@ -8,33 +8,10 @@ use rehabarm_core::{
     AxisParams, Controller, ControllerConfig, CoreError, LevelMapping, Polygon, SafetyLimits,
     Supervisor,
 };
-use rehabarm_sim::{run_rounds, RoundSpec, Row, SimDevice, SubjectParams, Task, VirtualSubject};
+use rehabarm_sim::{run_rounds, RoundSpec, Row, SimDevice, SubjectParams, VirtualSubject};
 
+use crate::args::{BenchArg, ControllerArg, SubjectArg, TaskArg};
 use crate::{core_error, raise};
-
-/// A task as Python describes it: ("reach", [from, to], duration_s, start_s), ("trace", path,
-/// speed_m_s, start_s) or ("rest", [], 0, 0).
-pub(crate) type TaskSpec = (String, Vec<[f64; 2]>, f64, f64);
-
-pub(crate) fn task(py: Python<'_>, spec: &TaskSpec) -> PyResult<Task> {
-    let (kind, points, value, start_s) = spec;
-    match kind.as_str() {
-        "rest" => Ok(Task::Rest),
-        "reach" if points.len() == 2 => {
-            Ok(Task::Reach { from: points[0], to: points[1], duration_s: *value, start_s: *start_s })
-        }
-        "trace" if points.len() >= 3 => {
-            Ok(Task::Trace { path: points.clone(), speed_m_s: *value, start_s: *start_s })
-        }
-        _ => Err(raise(
-            py,
-            "InputError",
-            format!("task {kind:?} with {} points: expected reach (2 points), trace (3 or more) or rest", points.len()),
-            "",
-            &[],
-        )),
-    }
-}
 
 fn polygon(
     py: Python<'_>,
@@ -46,68 +23,35 @@ fn polygon(
     Polygon::new(&v, reference).map_err(|e| core_error(py, e, ""))
 }
 
-/// The bench as Python describes it: each handle's field boundary and hard wall (device frame
-/// x-y, m), travel and start; validated once, shared by `simulate` and `ControlLoop`.
+/// The bench as Python describes it, validated once, shared by `simulate` and `ControlLoop`.
 pub(crate) struct Bench {
     fields: [Polygon; 2],
     walls: [Polygon; 2],
-    travel_m: [[[f64; 2]; 3]; 2],
-}
-
-/// The supervisor's limits as Python gives them: a mapping with these keys, SI units
-/// (`rehabarm.setup.BenchLimits.core()`; docs/safety.md).
-#[derive(FromPyObject, Clone, Copy)]
-#[pyo3(from_item_all)]
-pub(crate) struct LimitsArg {
-    max_force_n: f64,
-    max_speed_m_s: f64,
-    sensor_range_n: f64,
-    max_sample_age_s: f64,
-    clock_tolerance_s: f64,
-    max_clock_drift: f64,
-    device_timeout_s: f64,
-    session_timeout_s: f64,
-    small_force_n: f64,
-}
-
-/// The controller's settings that are not geometry.
-pub(crate) struct LoopSettings {
-    pub mass_kg: f64,
-    pub d0_m: f64,
-    pub gain_nm: f64,
-    pub ramp_s: f64,
-    pub limits: LimitsArg,
+    pub travel_m: [[[f64; 2]; 3]; 2],
+    pub start_m: [[f64; 3]; 2],
 }
 
 impl Bench {
-    pub(crate) fn new(
-        py: Python<'_>,
-        boundaries: (PyReadonlyArray2<'_, f64>, PyReadonlyArray2<'_, f64>),
-        references: [[f64; 2]; 2],
-        walls: (PyReadonlyArray2<'_, f64>, PyReadonlyArray2<'_, f64>),
-        travel_m: [[[f64; 2]; 3]; 2],
-    ) -> PyResult<Self> {
+    pub(crate) fn new(py: Python<'_>, arg: &BenchArg<'_>) -> PyResult<Self> {
+        let r = arg.references;
         Ok(Bench {
             fields: [
-                polygon(py, &boundaries.0, references[0])?,
-                polygon(py, &boundaries.1, references[1])?,
+                polygon(py, &arg.boundaries.0, r[0])?,
+                polygon(py, &arg.boundaries.1, r[1])?,
             ],
             walls: [
-                polygon(py, &walls.0, references[0])?,
-                polygon(py, &walls.1, references[1])?,
+                polygon(py, &arg.walls.0, r[0])?,
+                polygon(py, &arg.walls.1, r[1])?,
             ],
-            travel_m,
+            travel_m: arg.travel_m,
+            start_m: arg.start_m,
         })
     }
 
-    /// The controller (velocity admittance, Eq 27-29) and its supervisor on this bench.
-    pub(crate) fn controller(
-        &self,
-        s: &LoopSettings,
-        k: [f64; 2],
-        eta: [f64; 2],
-    ) -> Result<Controller, CoreError> {
-        let l = s.limits;
+    /// The controller (velocity admittance, Eq 27-29) with its mirror coupling and its
+    /// supervisor on this bench.
+    pub(crate) fn controller(&self, c: &ControllerArg) -> Result<Controller, CoreError> {
+        let l = c.limits;
         let safety = SafetyLimits {
             max_force_n: l.max_force_n,
             max_speed_m_s: l.max_speed_m_s,
@@ -124,104 +68,79 @@ impl Bench {
         };
         let config = ControllerConfig {
             boundaries: self.fields.clone(),
-            base: AxisParams::new(s.mass_kg, 1.0, 0.0, 0.0)?,
+            base: AxisParams::new(c.tick.mass_kg, 1.0, 0.0, 0.0)?,
             mapping: LevelMapping::Compliance,
-            d0_m: s.d0_m,
-            gain_nm: s.gain_nm,
-            ramp_s: s.ramp_s,
-            k0: k,
-            eta0: eta,
+            d0_m: c.field.d0_m,
+            gain_nm: c.field.gain_nm,
+            ramp_s: c.field.ramp_s,
+            k0: c.k,
+            eta0: c.eta,
         };
-        Controller::new(config, Supervisor::new(safety)?)
+        Ok(Controller::new(config, Supervisor::new(safety)?)?.with_coupling(c.coupling.params()?))
+    }
+
+    /// The simulated robot on this bench with `subject` at its handles.
+    pub(crate) fn sim_device(
+        &self,
+        py: Python<'_>,
+        subject: &SubjectArg,
+        lag_s: f64,
+    ) -> PyResult<SimDevice> {
+        SimDevice::new(subjects(py, subject)?, self.start_m, self.travel_m, lag_s)
+            .map_err(|e| core_error(py, e, ""))
     }
 }
 
-/// The two sides of a virtual subject with Fugl-Meyer scores `fm_ue`, seeded; `effort_n`
-/// replaces the healthy comfortable effort (before the impairment scales it).
-pub(crate) fn subjects(
-    py: Python<'_>,
-    fm_ue: [f64; 2],
-    seed: u64,
-    effort_n: Option<f64>,
-) -> PyResult<[VirtualSubject; 2]> {
+/// The two sides of a virtual subject, seeded; its `effort_n` replaces the healthy comfortable
+/// effort (before the impairment scales it).
+fn subjects(py: Python<'_>, subject: &SubjectArg) -> PyResult<[VirtualSubject; 2]> {
     let mut base = SubjectParams::healthy();
-    if let Some(effort) = effort_n {
+    if let Some(effort) = subject.effort_n {
         if !(effort.is_finite() && effort > 0.0) {
             let why = format!("effort_n = {effort}: expected a finite force > 0 [N]");
             return Err(raise(py, "InputError", why, "", &[]));
         }
         base.effort_n = effort;
     }
-    let side = |i: usize| base.with_impairment(fm_ue[i]);
+    let seed = subject.seed;
     Ok([
-        VirtualSubject::new(side(0), seed.wrapping_mul(2)),
-        VirtualSubject::new(side(1), seed.wrapping_mul(2) + 1),
+        VirtualSubject::new(
+            base.with_impairment(subject.fm_ue.left),
+            seed.wrapping_mul(2),
+        ),
+        VirtualSubject::new(
+            base.with_impairment(subject.fm_ue.right),
+            seed.wrapping_mul(2) + 1,
+        ),
     ])
 }
 
-/// Run rounds of the virtual subject on the simulated robot under the controller.
+/// Run rounds of the virtual subject on the simulated robot under the controller, one tick of
+/// the loop's rate at a time. A round is (left task, right task, duration_s).
 #[pyfunction]
-#[allow(clippy::too_many_arguments)]
-#[pyo3(signature = (boundaries, references, walls, travel_m, start_m, left, right, durations_s,
-                    k, eta, fm_ue, seed, limits, dt_s=0.001, mass_kg=0.5, d0_m=0.1, gain_nm=1.0,
-                    ramp_s=0.1, effort_n=None))]
+#[pyo3(signature = (bench, controller, subject, lag_s, rounds))]
 pub fn simulate<'py>(
     py: Python<'py>,
-    boundaries: (PyReadonlyArray2<'py, f64>, PyReadonlyArray2<'py, f64>),
-    references: [[f64; 2]; 2],
-    walls: (PyReadonlyArray2<'py, f64>, PyReadonlyArray2<'py, f64>),
-    travel_m: [[[f64; 2]; 3]; 2],
-    start_m: [[f64; 3]; 2],
-    left: Vec<TaskSpec>,
-    right: Vec<TaskSpec>,
-    durations_s: Vec<f64>,
-    k: [f64; 2],
-    eta: [f64; 2],
-    fm_ue: [f64; 2],
-    seed: u64,
-    limits: LimitsArg,
-    dt_s: f64,
-    mass_kg: f64,
-    d0_m: f64,
-    gain_nm: f64,
-    ramp_s: f64,
-    effort_n: Option<f64>,
+    bench: BenchArg<'py>,
+    controller: ControllerArg,
+    subject: SubjectArg,
+    lag_s: f64,
+    rounds: Vec<(TaskArg, TaskArg, f64)>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    if left.len() != durations_s.len() || right.len() != durations_s.len() {
-        return Err(raise(
-            py,
-            "InputError",
-            "left, right and durations_s: expected one entry per round".into(),
-            "",
-            &[],
-        ));
-    }
-    let bench = Bench::new(py, boundaries, references, walls, travel_m)?;
-    let sides = subjects(py, fm_ue, seed, effort_n)?;
-    let rounds = durations_s
-        .iter()
-        .zip(left.iter().zip(&right))
-        .map(|(d, (l, r))| {
-            Ok(RoundSpec {
-                left: task(py, l)?,
-                right: task(py, r)?,
-                duration_s: *d,
-            })
+    let bench = Bench::new(py, &bench)?;
+    let rounds = rounds
+        .into_iter()
+        .map(|(l, r, duration_s)| RoundSpec {
+            left: l.0,
+            right: r.0,
+            duration_s,
         })
-        .collect::<PyResult<Vec<_>>>()?;
-    let setup = || -> Result<(Controller, SimDevice), CoreError> {
-        let settings = LoopSettings {
-            mass_kg,
-            d0_m,
-            gain_nm,
-            ramp_s,
-            limits,
-        };
-        let controller = bench.controller(&settings, k, eta)?;
-        let device = SimDevice::new(sides, start_m, travel_m, SimDevice::DEFAULT_LAG_S)?;
-        Ok((controller, device))
-    };
-    let (mut controller, mut device) = setup().map_err(|e| core_error(py, e, ""))?;
+        .collect::<Vec<_>>();
+    let dt_s = 1.0 / controller.tick.rate_hz;
+    let mut device = bench.sim_device(py, &subject, lag_s)?;
+    let mut controller = bench
+        .controller(&controller)
+        .map_err(|e| core_error(py, e, ""))?;
     let total: f64 = rounds.iter().map(|r| r.duration_s).sum();
     let mut rows: Vec<Row> = Vec::with_capacity((total / dt_s) as usize + rounds.len() + 1);
     let started = std::time::Instant::now();

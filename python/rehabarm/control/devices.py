@@ -21,10 +21,11 @@ from dataclasses import dataclass, field
 from typing import Any
 from urllib.parse import urlsplit
 
+from rehabarm import _core
 from rehabarm.errors import InputError
 from rehabarm.model.subject import SIDES, fm_ue_per_side
 
-__all__ = ["Device", "SimDevice", "UdpDevice", "VirtualSubject", "parse_device"]
+__all__ = ["SIM_LAG_S", "Device", "SimDevice", "UdpDevice", "VirtualSubject", "parse_device"]
 
 #: A Fugl-Meyer upper-extremity score of a healthy arm, the scale's top.
 HEALTHY_FM_UE = 66.0
@@ -82,12 +83,22 @@ class VirtualSubject:
             raise InputError(f"seed = {self.seed!r}: expected an integer 0..2**63-1")
 
 
+#: The simulated robot's servo lag [s], the core's default (``SimDevice::DEFAULT_LAG_S``).
+SIM_LAG_S: float = _core.core_defaults()["sim_lag_s"]
+
+
 @dataclass(frozen=True)
 class SimDevice:
     """The virtual subject on the simulated robot, in-process: the robot tracks the commanded
-    velocity through its servo's lag; its subject takes each round's tasks in advance."""
+    velocity through its servo's first-order lag `lag_s` [s]; its subject takes each round's
+    tasks in advance."""
 
     subject: VirtualSubject = field(default_factory=VirtualSubject)
+    lag_s: float = SIM_LAG_S
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.lag_s) and self.lag_s >= 0.0):
+            raise InputError(f"lag_s = {self.lag_s!r}: expected a finite time >= 0 [s]")
 
     @property
     def address(self) -> str:

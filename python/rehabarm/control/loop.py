@@ -44,9 +44,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rehabarm import _core
-from rehabarm.control.devices import Device, SimDevice, VirtualSubject
+from rehabarm.control.core_args import core_bench, core_controller
+from rehabarm.control.devices import Device, SimDevice
 from rehabarm.control.settings import CouplingSettings, FieldSettings, LoopSettings
-from rehabarm.control.tasks import core_bench
+from rehabarm.control.tasks import Task
 from rehabarm.errors import InputError
 from rehabarm.model.bench import BenchLimits, Setup
 from rehabarm.model.subject import SIDES
@@ -55,7 +56,6 @@ from rehabarm.model.workspace import Workspace
 __all__ = ["ControlLoop", "LoopReport"]
 
 Mode = Literal["realtime", "stepped", "free"]
-Task = tuple[str, list[list[float]], float, float]
 
 
 @dataclass(frozen=True)
@@ -129,7 +129,7 @@ class ControlLoop:
     device : SimDevice or UdpDevice
         The robot (default: the simulated one with a healthy virtual subject).
     schedule : list of (left task, right task), optional
-        The simulated subject's task of each round (:func:`rehabarm.control.tasks.task_tuple`).
+        The simulated subject's task of each round (:mod:`rehabarm.control.tasks`).
     start_m : (2, 3) array, optional
         Where the simulated handles start (default: each workspace's reference point).
     limits : BenchLimits, optional
@@ -168,11 +168,7 @@ class ControlLoop:
         if limits is not None:  # at most the robot's own
             robot.tightened(limits.model_dump(), "ControlLoop", "limits.")
         chosen = robot if limits is None else limits
-        bench = core_bench(workspaces, setup, chosen.wall_margin_mm)
-        if start_m is None:
-            start = [[*bench["references"][h], setup.plane_z_m] for h in range(2)]
-        else:
-            start = np.asarray(start_m, dtype=float).reshape(2, 3).tolist()
+        bench = core_bench(workspaces, setup, chosen.wall_margin_mm, start_m)
         self.limits = chosen
         for side_k in _pair(k, "k"):
             self._check_k(side_k)
@@ -180,34 +176,13 @@ class ControlLoop:
         self.mode = mode
         self.rate_hz = float(loop.rate_hz)
         self._asked_priority = bool(realtime_priority)
-        simulated = isinstance(device, SimDevice)
-        subject = device.subject if isinstance(device, SimDevice) else VirtualSubject()
-        self._loop = _core.ControlLoop(
-            bench["boundaries"],
-            bench["references"],
-            bench["walls"],
-            bench["travel_m"],
-            start,
+        controller = core_controller(
             _pair(k, "k"),
             _pair(field.eta0_per_m2 if eta is None else eta, "eta"),
-            chosen.core(),
-            device="sim" if simulated else "udp",
-            udp_local="127.0.0.1:0" if simulated else device.local,
-            udp_peer="127.0.0.1:9" if simulated else device.peer,
-            schedule=list(schedule),
-            fm_ue=[subject.fm_ue[s] for s in SIDES],
-            seed=subject.seed,
-            mode=mode,
-            rate_hz=self.rate_hz,
-            mass_kg=float(loop.mass_kg),
-            d0_m=field.d0_m,
-            gain_nm=float(field.gain_nm),
-            ramp_s=float(field.ramp_s),
-            coupling=[coupling.stiffness_n_m, coupling.damping_ns_m, coupling.max_force_n],
-            realtime_priority=realtime_priority,
-            lock_memory=lock_memory,
-            effort_n=subject.effort_n,
-        )
+            chosen, field, coupling, loop,
+        )  # fmt: skip
+        run = {"mode": mode, "realtime_priority": realtime_priority, "lock_memory": lock_memory}
+        self._loop = _core.ControlLoop(bench, controller, device, run, list(schedule))
         self.report_: LoopReport | None = None
 
     def command(self, name: str) -> str:

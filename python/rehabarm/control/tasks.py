@@ -1,38 +1,96 @@
-"""The tasks of a round as the core takes them, and the bench as the core takes it.
+"""The tasks of a round, as the simulated subject takes them (``crates/rehabarm-sim``): a reach
+between two points in a duration, a trace along a closed path at a speed, or a rest. Points are
+in metres, device frame x-y; ``start_s`` is when the task begins, round time.
 
-A task is a tuple the simulated subject reads (``crates/rehabarm-sim``): a reach between two
-points in a duration, a trace along a closed path at a speed, or a rest. The bench is each
-handle's field boundary (the workspace), its interior reference, its hard wall (the boundary
-grown by the robot's ``limits.wall_margin_mm``) and its travel, device frame, metres.
+Examples
+--------
+>>> Reach((0.0, 0.0), (0.1, 0.0), duration_s=1.5).start_m
+(0.0, 0.0)
+>>> REST.kind
+'rest'
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import Any
+from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 import shapely
 from numpy.typing import ArrayLike, NDArray
-from shapely.geometry import Polygon
 from shapely.geometry.polygon import orient
 
 from rehabarm.errors import InputError
-from rehabarm.field.repulsive import interior_reference
-from rehabarm.model.bench import Setup
-from rehabarm.model.subject import SIDES
 from rehabarm.model.workspace import Workspace
 
-__all__ = ["REST", "core_bench", "task_tuple", "trace_path"]
+__all__ = ["REST", "Reach", "Rest", "Task", "Trace", "trace_path"]
+
+Point = tuple[float, float]
 
 
-def task_tuple(kind: str, points: ArrayLike, value: float, start_s: float) -> tuple:
-    """A task as the core takes it: ("reach", [from, to], duration_s, start_s), ("trace",
-    path, speed_m_s, start_s) or ("rest", [], 0, 0); points in metres, device frame."""
-    return (kind, np.asarray(points, dtype=float).tolist(), float(value), float(start_s))
+def _point(p: ArrayLike) -> Point:
+    x, y = np.asarray(p, dtype=float).reshape(2)
+    return (float(x), float(y))
 
 
-REST = ("rest", [], 0.0, 0.0)
+@dataclass(frozen=True)
+class Reach:
+    """A reach from `from_m` to `to_m` [m] in `duration_s` [s], beginning at `start_s`."""
+
+    kind: ClassVar[str] = "reach"
+    from_m: Point
+    to_m: Point
+    duration_s: float
+    start_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "from_m", _point(self.from_m))
+        object.__setattr__(self, "to_m", _point(self.to_m))
+
+    @property
+    def start_m(self) -> Point:
+        """Where the hand begins [m]."""
+        return self.from_m
+
+
+@dataclass(frozen=True)
+class Trace:
+    """A tour of the closed path `path_m` [m] (3 points or more) at `speed_m_s`, beginning at
+    `start_s`."""
+
+    kind: ClassVar[str] = "trace"
+    path_m: tuple[Point, ...]
+    speed_m_s: float
+    start_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        path = np.asarray(self.path_m, dtype=float)
+        if path.ndim != 2 or path.shape[1] != 2 or len(path) < 3:
+            raise InputError(f"trace path of shape {path.shape}: expected 3 or more (x, y) points")
+        object.__setattr__(self, "path_m", tuple((float(x), float(y)) for x, y in path))
+
+    @property
+    def start_m(self) -> Point:
+        """Where the hand begins [m]: the path's first point."""
+        return self.path_m[0]
+
+
+@dataclass(frozen=True)
+class Rest:
+    """No task: the hand rests where it is."""
+
+    kind: ClassVar[str] = "rest"
+
+    @property
+    def start_m(self) -> Point:
+        """The origin: a rest has no place of its own."""
+        return (0.0, 0.0)
+
+
+#: A task of one handle in one round.
+Task = Reach | Trace | Rest
+
+REST = Rest()
 
 
 def trace_path(ws: Workspace, inset_m: float, clockwise: bool) -> NDArray[np.float64]:
@@ -45,24 +103,3 @@ def trace_path(ws: Workspace, inset_m: float, clockwise: bool) -> NDArray[np.flo
     inner = inner.simplify(1e-4)
     ring = orient(inner, sign=-1.0 if clockwise else 1.0).exterior
     return np.asarray(shapely.segmentize(ring, 0.01).coords)[:-1]
-
-
-def core_bench(
-    workspaces: Mapping[str, Workspace], setup: Setup, wall_margin_mm: float
-) -> dict[str, Any]:
-    """The bench as the core takes it (``boundaries``, ``references``, ``walls``,
-    ``travel_m``): each side's field boundary, its interior reference, the hard wall (the
-    boundary grown by `wall_margin_mm`) and the handle travel, device frame, metres."""
-    boundaries, references, walls = [], [], []
-    for side in SIDES:
-        boundary = np.ascontiguousarray(workspaces[side].boundary_m)
-        boundaries.append(boundary)
-        references.append(interior_reference(boundary).tolist())
-        wall = orient(Polygon(boundary).buffer(wall_margin_mm * 1e-3, join_style="mitre"))
-        walls.append(np.ascontiguousarray(np.asarray(wall.exterior.coords)[:-1]))
-    return {
-        "boundaries": (boundaries[0], boundaries[1]),
-        "references": references,
-        "walls": (walls[0], walls[1]),
-        "travel_m": [setup.travel_m(s).tolist() for s in SIDES],
-    }

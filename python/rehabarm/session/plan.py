@@ -14,12 +14,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from rehabarm.control.tasks import task_tuple, trace_path
+from rehabarm.control.tasks import Reach, Task, Trace, trace_path
 from rehabarm.model.subject import SIDES
 from rehabarm.model.workspace import Workspace
 from rehabarm.session.protocol import Phase, Protocol
 
-__all__ = ["TRACE_START_S", "PlannedRound", "plan_rounds", "start_point"]
+__all__ = ["TRACE_START_S", "PlannedRound", "plan_rounds"]
 
 TRACE_START_S = 0.2  #: a trace starts this long after its round, the hand at rest first
 
@@ -31,7 +31,7 @@ class PlannedRound:
     index: int
     phase: Phase
     level: int | None
-    tasks: tuple[tuple, tuple]  #: (left, right) as the core takes them
+    tasks: tuple[Task, Task]  #: (left, right)
     duration_s: float
     movement_s: tuple[float, float]  #: when the movement is meant to happen, round time [s]
 
@@ -53,23 +53,25 @@ def plan_rounds(
         desired = protocol.desired(phase)
         paths = {}
         if not phase.is_reach:
-            inset = (phase.trace_inset_mm or 0.0) * 1e-3
+            assert phase.trace_inset_mm is not None  # filled in for traces
+            inset = phase.trace_inset_mm * 1e-3
             paths = {s: trace_path(workspaces[s], inset, phase.clockwise(s)) for s in SIDES}
         for r in range(phase.rounds):
-            tasks = []
+            tasks: list[Task] = []
             if phase.is_reach:
                 assert desired is not None
                 for side in SIDES:
                     a, b = phase.targets_m(side)
                     frm, to = (a, b) if r % 2 == 0 else (b, a)
-                    tasks.append(task_tuple("reach", [frm, to], desired.duration_s, 0.0))
+                    tasks.append(Reach(frm, to, desired.duration_s))
                 movement = (0.0, desired.duration_s)
                 assert phase.time_allowed is not None  # filled in for reaches
                 allowed = phase.time_allowed * desired.duration_s
             else:
-                speed = (phase.trace_speed_mm_s or 100.0) * 1e-3
+                assert phase.trace_speed_mm_s is not None  # filled in for traces
+                speed = phase.trace_speed_mm_s * 1e-3
                 for side in SIDES:
-                    tasks.append(task_tuple("trace", paths[side], speed, TRACE_START_S))
+                    tasks.append(Trace(paths[side], speed, TRACE_START_S))
                 length = max(_closed_length(paths[s]) for s in SIDES)
                 movement = (TRACE_START_S, TRACE_START_S + length / speed)
                 allowed = movement[1]
@@ -88,11 +90,6 @@ def plan_rounds(
 
 def _closed_length(path: NDArray[np.float64]) -> float:
     return float(np.linalg.norm(np.diff(np.vstack([path, path[:1]]), axis=0), axis=1).sum())
-
-
-def start_point(task: tuple) -> list[float]:
-    """Where a task begins (x, y) [m]; the origin for a rest."""
-    return list(task[1][0]) if task[0] != "rest" else [0.0, 0.0]
 
 
 def level_plans(protocol: Protocol, workspaces: Mapping[str, Workspace]) -> list[PlannedRound]:

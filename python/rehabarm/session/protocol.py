@@ -121,11 +121,12 @@ class Phase(ConfigModel):
         if not isinstance(data, dict):
             return data
         task = data.get("task")
+        given = {name: value for name, value in data.items() if value is not None}
         if task in REACH_TASKS:
-            return {"targets_mm": PAPER_TARGETS_LEFT_MM, "time_allowed": 1.5, **data}
+            return {"targets_mm": PAPER_TARGETS_LEFT_MM, "time_allowed": 1.5, **given}
         if task in TRACE_TASKS:
             defaults = {"direction": "anticlockwise", "trace_speed_mm_s": 100.0}
-            return {**defaults, "trace_inset_mm": 20.0, **data}
+            return {**defaults, "trace_inset_mm": 20.0, **given}
         return data
 
     @model_validator(mode="after")

@@ -39,6 +39,7 @@ from rehabarm import __version__
 from rehabarm.adapt.difficulty import DifficultyController
 from rehabarm.assess.desired import DesiredIndicators
 from rehabarm.assess.errors import reference
+from rehabarm.control.core_args import task_starts
 from rehabarm.control.devices import Device, SimDevice, VirtualSubject, device_json
 from rehabarm.control.loop import ControlLoop
 from rehabarm.control.tasks import REST
@@ -51,7 +52,7 @@ from rehabarm.session.driver import LET_GO_ROUND, Columns, LoopDriver, Timings
 from rehabarm.session.events import Listener, RoundStarted, SessionEvent, SessionStarted
 from rehabarm.session.journal import Journal
 from rehabarm.session.options import RunOptions, SessionResult
-from rehabarm.session.plan import PlannedRound, level_plans, plan_rounds, start_point
+from rehabarm.session.plan import PlannedRound, level_plans, plan_rounds
 from rehabarm.session.pretrain import pretrain, stored_groups, sweep_groups, sweep_plan
 from rehabarm.session.protocol import Phase, Protocol, ProtocolSource
 from rehabarm.session.records import EventRecord, RoundRecord, SideRound
@@ -138,7 +139,6 @@ class SessionRunner:
         p = self.protocol
         simulated = isinstance(device, SimDevice)
         first = rounds[0].tasks if rounds else (REST, REST)
-        start = [[*start_point(first[h]), self.setup.plane_z_m] for h in range(2)]
         realtime = device is self.device and (self.options.realtime or not simulated)
         return ControlLoop(
             self.workspaces,
@@ -148,7 +148,7 @@ class SessionRunner:
             device=device,
             mode="realtime" if realtime else "stepped",
             schedule=[r.tasks for r in rounds] if simulated else (),
-            start_m=np.asarray(start) if simulated else None,
+            start_m=np.asarray(task_starts(first, self.setup.plane_z_m)) if simulated else None,
             realtime_priority=not simulated,
             field=p.field,
             coupling=p.coupling,

@@ -31,14 +31,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rehabarm import _core
-from rehabarm.control.devices import VirtualSubject
-from rehabarm.control.settings import FieldSettings
-from rehabarm.control.tasks import core_bench
+from rehabarm.control.core_args import core_bench, core_controller, task_starts
+from rehabarm.control.devices import SimDevice, VirtualSubject
+from rehabarm.control.settings import FieldSettings, LoopSettings
 from rehabarm.errors import InputError
 from rehabarm.model.bench import Setup
 from rehabarm.model.subject import SIDES, Subject
 from rehabarm.model.workspace import Workspace, build_workspaces
-from rehabarm.session.plan import plan_rounds, start_point
+from rehabarm.session.plan import plan_rounds
 from rehabarm.session.protocol import Phase, Protocol
 
 __all__ = ["CSV_COLUMNS", "SimResult", "simulate"]
@@ -106,8 +106,8 @@ def simulate(
     seed: int = 0,
     duration_s: float = 2.5,
     rest_s: float = 0.5,
-    trace_inset_mm: float = 20.0,
-    trace_speed_mm_s: float = 100.0,
+    trace_inset_mm: float | None = None,
+    trace_speed_mm_s: float | None = None,
     fm_ue: float | Mapping[str, float] = 66.0,
     workspaces: Mapping[str, Workspace] | None = None,
     samples: int = 200_000,
@@ -140,36 +140,31 @@ def simulate(
     if task == "reach":
         phase.update(duration_s=duration_s, time_allowed=1.0)  # a round: the reach, the rest
     elif task == "trace":
+        # None: the phase's own default
         phase.update(trace_inset_mm=trace_inset_mm, trace_speed_mm_s=trace_speed_mm_s)
     else:
         raise InputError(f"task = {task!r}: expected 'reach' or 'trace'")
     protocol = Protocol(name="simulate", phases=[Phase.from_mapping(phase, "simulate")])
     protocol.limits_on(setup.limits)  # k at most the bench's max_k
     FieldSettings.from_mapping({"eta0_per_m2": eta}, "simulate eta")
-    virtual = VirtualSubject(fm_ue if isinstance(fm_ue, Mapping) else dict.fromkeys(SIDES, fm_ue))
+    scores = fm_ue if isinstance(fm_ue, Mapping) else dict.fromkeys(SIDES, fm_ue)
+    virtual = VirtualSubject(scores, seed=seed)
     spaces = (
         dict(workspaces)
         if workspaces is not None
         else build_workspaces(subject, setup, samples=samples, seed=seed)
     )
     planned = plan_rounds(protocol, spaces)
-    start = [[*start_point(planned[0].tasks[h]), setup.plane_z_m] for h in range(2)]
-    bench = core_bench(spaces, setup, setup.limits.wall_margin_mm)
-    out: dict[str, Any] = _core.simulate(
-        bench["boundaries"],
-        bench["references"],
-        bench["walls"],
-        bench["travel_m"],
-        start,
-        [r.tasks[0] for r in planned],
-        [r.tasks[1] for r in planned],
-        [r.duration_s for r in planned],
-        [k, k],
-        [eta, eta],
-        [virtual.fm_ue[s] for s in SIDES],
-        seed,
-        setup.limits.core(),
+    bench = core_bench(
+        spaces, setup, setup.limits.wall_margin_mm,
+        task_starts(planned[0].tasks, setup.plane_z_m),
+    )  # fmt: skip
+    controller = core_controller(
+        [k, k], [eta, eta], setup.limits, protocol.field, protocol.coupling, LoopSettings()
     )
+    device = SimDevice(virtual)
+    rounds = [(*r.tasks, r.duration_s) for r in planned]
+    out: dict[str, Any] = _core.simulate(bench, controller, device.subject, device.lag_s, rounds)
     return SimResult(
         round=np.asarray(out["round"]),
         t_s=np.asarray(out["t_s"]),

@@ -44,6 +44,7 @@ from rehabarm.apps.server.messages import (
     WorkspaceMsg,
 )
 from rehabarm.assess.desired import minimum_jerk
+from rehabarm.control.tasks import Reach
 from rehabarm.model.subject import SIDES
 from rehabarm.session.events import (
     EventRecorded,
@@ -236,9 +237,8 @@ class LiveHub:
             self.seq += 1
         sides = {}
         for h, s in enumerate(SIDES):
-            target = None
-            if planned is not None and planned.tasks[h][0] == "reach":
-                target = [v * 1e3 for v in planned.tasks[h][1][1]]
+            task = planned.tasks[h] if planned is not None else None
+            target = [v * 1e3 for v in task.to_m] if isinstance(task, Reach) else None
             sides[s] = Side(
                 x_mm=row[f"{s}_x_m"] * 1e3,
                 y_mm=row[f"{s}_y_m"] * 1e3,
@@ -292,8 +292,9 @@ class LiveHub:
         pick = np.unique(np.linspace(0, len(t) - 1, min(len(t), PROFILE_POINTS)).astype(int))
         t = t[pick]
         desired = None
-        if planned.phase.is_reach:
-            duration = float(planned.tasks[0][2])
+        reach = planned.tasks[0]
+        if isinstance(reach, Reach):
+            duration = reach.duration_s
             distance = float(planned.phase.distance_m)
             desired = (minimum_jerk(t, distance, duration)[1] * 1e3).tolist()
         return [
