@@ -120,6 +120,7 @@ def run_demo(
                         timing[key] += result.timing.get(key, 0.0)
                     eta0 = result.eta_final
                     sid = result.session_id
+                    assert sid is not None, "run(store) stores the session"
                     info, rounds, events = store.session(sid), store.rounds(sid), store.events(sid)
                     t = time.perf_counter()
                     page = write_report(

@@ -56,7 +56,7 @@ def check_side(side: str) -> Side:
     """Return `side` if it is ``"left"`` or ``"right"``, else raise :class:`InputError`."""
     if side not in SIDES:
         raise InputError(f"side must be 'left' or 'right', got {side!r}")
-    return side  # type: ignore[return-value]
+    return side
 
 
 class JointRanges(ConfigModel):
@@ -91,7 +91,8 @@ class JointRanges(ConfigModel):
     def as_array_rad(self) -> np.ndarray:
         """The 7 ranges as an array of shape (7, 2), radians, in JOINTS order."""
         rows = [getattr(self, f"{name}_deg") for name, _ in JOINTS]
-        return np.deg2rad(np.asarray(rows, dtype=float))
+        rad: np.ndarray = np.deg2rad(np.asarray(rows, dtype=float))
+        return rad
 
 
 class SideRanges(ConfigModel):
@@ -201,7 +202,7 @@ def fm_ue_per_side(affected_side: str, fm_ue: float | Mapping[str, float]) -> di
             raise InputError(
                 f"fm_ue {dict(fm_ue)!r}: expected a score for each side, not {missing}"
             )
-        scores = {s: float(fm_ue[s]) for s in SIDES}
+        scores: dict[str, float] = {s: float(fm_ue[s]) for s in SIDES}
     else:
         scores = {s: float(fm_ue) if s == affected_side else 66.0 for s in SIDES}
         if affected_side == "none":

@@ -33,7 +33,7 @@ from collections.abc import Iterator, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import shapely
@@ -212,7 +212,7 @@ def workspaces_document(workspaces: Mapping[str, Workspace]) -> dict[str, Any]:
     return doc
 
 
-def load_workspaces(path: str | Path) -> dict[Side, Workspace]:
+def load_workspaces(path: str | Path) -> dict[str, Workspace]:
     """Read a JSON document written by :func:`save_workspaces` or ``rehabarm workspace --json``."""
     path = Path(path)
     try:
@@ -223,7 +223,7 @@ def load_workspaces(path: str | Path) -> dict[Side, Workspace]:
         raise WorkspaceError(f"{path}: not a workspace JSON document ({exc})") from None
     if not isinstance(doc, dict) or doc.get("frame") != "device":
         raise WorkspaceError(f'{path}: expected a JSON object with "frame": "device"')
-    out: dict[Side, Workspace] = {}
+    out: dict[str, Workspace] = {}
     for side in SIDES:
         if side in doc:
             try:
@@ -338,7 +338,8 @@ class _Grid:
         if count == 0:
             return grid
         sizes = np.bincount(labels.ravel())[1:]
-        return labels == (1 + int(np.argmax(sizes)))
+        largest: NDArray[np.bool_] = labels == (1 + int(np.argmax(sizes)))
+        return largest
 
     def polygon(self, region: NDArray[np.bool_]) -> Polygon:
         """Contour of a hole-free region (marching squares, smoothed) as a polygon [m]."""
@@ -358,7 +359,7 @@ def _largest(geom: Any) -> Polygon:
     if geom.is_empty:
         return Polygon()
     if geom.geom_type == "Polygon":
-        return geom
+        return cast(Polygon, geom)
     polys = [g for g in getattr(geom, "geoms", []) if g.geom_type == "Polygon"]
     return max(polys, key=lambda g: g.area) if polys else Polygon()
 
@@ -467,7 +468,7 @@ def build_workspace(
             f"{s} arm: no reachable region at the handle height (z = {plane * 1e3:.0f} mm) inside"
             " the handle's travel; check d4_mm, handle_height_mm and the joint ranges"
         )
-    region = region.simplify(0.1 * res)
+    region = cast(Polygon, region.simplify(0.1 * res))  # a polygon simplifies to a polygon
     return Workspace(
         side=s,
         boundary_m=np.asarray(region.exterior.coords)[:-1],
@@ -478,7 +479,7 @@ def build_workspace(
     )
 
 
-def build_workspaces(subject: Subject, setup: Setup, **kwargs: Any) -> dict[Side, Workspace]:
+def build_workspaces(subject: Subject, setup: Setup, **kwargs: Any) -> dict[str, Workspace]:
     """Both handles' workspaces, by side; keyword arguments as :func:`build_workspace`.
 
     The two sides are built in two threads (numpy releases the GIL in its array loops); each

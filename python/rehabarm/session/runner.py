@@ -31,7 +31,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -99,7 +99,9 @@ class SessionRunner:
         listener: Listener | None = None,
     ) -> None:
         source = protocol if isinstance(protocol, ProtocolSource) else None
-        self.protocol: Protocol = source.protocol if source is not None else protocol  # type: ignore[assignment]  # narrowed by source
+        self.protocol: Protocol = (
+            protocol.protocol if isinstance(protocol, ProtocolSource) else protocol
+        )
         self.protocol_text = source.text if source is not None else ""
         self.subject = subject
         self.setup = setup or Setup()
@@ -197,14 +199,16 @@ class SessionRunner:
         )  # fmt: skip
         result = journal.result
         self._tell(SessionStarted(journal.session_id, self.rounds))
-        learners = {s: self.protocol.eta_learner(self.eta0[s]) for s in SIDES}
+        learners: dict[str, EtaLearner] = {
+            s: self.protocol.eta_learner(self.eta0[s]) for s in SIDES
+        }
         controllers = self._controllers()
         if self.options.history and controllers:
             self._pretrain_from_history(controllers)
         if self.options.pretrain and controllers and self.protocol.difficulty.pretrain_rounds:
             with self._timings.timed("pretrain_s"):
                 self._pretrain(controllers)
-        k = {s: self._initial_k(self.rounds[0], controllers, s) for s in SIDES}
+        k: dict[str, float] = {s: self._initial_k(self.rounds[0], controllers, s) for s in SIDES}
         loop = self.loop = self._loop(self.rounds, k, self.device)
         self._driver = LoopDriver(loop, self._timings)
         try:
@@ -279,7 +283,7 @@ class SessionRunner:
         return reference(desired, phase.distance_m, self.protocol.indicators, rate_hz)
 
     def _controllers(self) -> Controllers:
-        out = {}
+        out: Controllers = {}
         for level, phase in enumerate(self.protocol.difficulty_levels()):
             desired = self._want(phase)
             for side in SIDES:
@@ -325,7 +329,7 @@ class SessionRunner:
             t0 = float(rows["t_s"][0])  # the round's start on the session's (the loop's) clock
             if not faults:
                 result.simulated_s += planned.duration_s
-                sides = {
+                sides: dict[str, SideRound] = {
                     s: self._side(rows, planned, s, k[s], eta[s], learners, controllers)
                     for s in SIDES
                 }
@@ -347,7 +351,7 @@ class SessionRunner:
         planned: PlannedRound,
         index: int,
         t0: float,
-        status: str,
+        status: Literal["done", "faulted"],
         sides: dict[str, SideRound],
         duration_s: float | None = None,
     ) -> None:
@@ -358,7 +362,7 @@ class SessionRunner:
             level=planned.level,
             started_s=t0,
             duration_s=planned.duration_s if duration_s is None else duration_s,
-            status=status,  # type: ignore[arg-type]  # "done" or "faulted", from _play
+            status=status,
             sides=sides,
         )
         self._j.round(record, planned.index + (status == "done"), len(self.rounds))
@@ -467,7 +471,7 @@ class SessionRunner:
         seed = self.options.seed
         k_range = self.protocol.difficulty.controller.k_range
         sweep, ks = sweep_plan(level_plans(self.protocol, self.workspaces), n, k_range, seed + 7919)
-        first_k = {s: float(ks[0, j]) for j, s in enumerate(SIDES)}
+        first_k: dict[str, float] = {s: float(ks[0, j]) for j, s in enumerate(SIDES)}
         virtual = SimDevice(dataclasses.replace(self.virtual, seed=seed + 1))
         loop = self._loop(sweep, first_k, virtual)
         try:

@@ -58,9 +58,9 @@ def simulate(
     result = run(
         load_subject(subject, height_mm),
         load_setup(setup),
-        task=task,
+        task=task,  # type: ignore[arg-type]  # any text: simulate refuses all but reach, trace
         rounds=rounds,
-        k=k,  # type: ignore[arg-type]
+        k=k,
         eta=eta,
         seed=seed,
         duration_s=duration_s,

@@ -311,7 +311,7 @@ def _session_routes(app: FastAPI, ctx: Context) -> None:
             of=now.get("of"),
             phase=now.get("phase"),
             state=now.get("state"),
-            status=ctx.manager.status,  # type: ignore[arg-type]
+            status=ctx.manager.status,
         )
 
     @app.post(

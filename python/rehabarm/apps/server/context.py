@@ -19,7 +19,7 @@ from rehabarm.apps.server.live import LiveHub
 from rehabarm.apps.server.sessions import SessionManager
 from rehabarm.errors import ConfigError, InputError
 from rehabarm.model.bench import Setup
-from rehabarm.model.subject import Subject
+from rehabarm.model.subject import SIDES, Side, Subject
 from rehabarm.model.workspace import Workspace, build_workspaces
 from rehabarm.session.protocol import (
     PAPER_TARGETS_MM,
@@ -127,8 +127,8 @@ class Context:
             return self._spaces[key]
 
     @staticmethod
-    def targets_mm() -> dict[str, list[list[float]]]:
-        return {side: [list(p) for p in points] for side, points in PAPER_TARGETS_MM.items()}
+    def targets_mm() -> dict[Side, list[list[float]]]:
+        return {side: [list(p) for p in PAPER_TARGETS_MM[side]] for side in SIDES}
 
     # -- sessions ---------------------------------------------------------------------------
     def session_info(self, session_id: int) -> Any:

@@ -28,12 +28,13 @@ import threading
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
 from rehabarm.apps.server.messages import (
     STATE_NAMES,
+    BoundaryOnly,
     EventMsg,
     Frame,
     Hello,
@@ -315,18 +316,20 @@ class LiveHub:
         start = SessionMsg(session_id=session_id, status="running", reason="")
         ws = WorkspaceMsg(
             subject_id=subject_id,
-            left={"boundary_mm": workspaces["left"].boundary_mm.tolist()},
-            right={"boundary_mm": workspaces["right"].boundary_mm.tolist()},
+            left=BoundaryOnly(boundary_mm=workspaces["left"].boundary_mm.tolist()),
+            right=BoundaryOnly(boundary_mm=workspaces["right"].boundary_mm.tolist()),
         )
         self._greeting = [start.model_dump_json(), ws.model_dump_json()]
         self.active = True
         for text in self._greeting:
             self.publish_soon(text)
 
-    def end(self, session_id: int | None, status: str, reason: str) -> None:
+    def end(
+        self, session_id: int | None, status: Literal["running", "finished", "aborted"], reason: str
+    ) -> None:
         """The session ended (finished or aborted)."""
         self.active = False
-        msg = SessionMsg(session_id=session_id, status=status, reason=reason)  # type: ignore[arg-type]
+        msg = SessionMsg(session_id=session_id, status=status, reason=reason)
         self.publish_soon(msg.model_dump_json())
 
     def on_event(self, event: SessionEvent) -> None:

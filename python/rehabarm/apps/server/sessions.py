@@ -20,6 +20,7 @@ from __future__ import annotations
 import logging
 import threading
 from collections.abc import Mapping
+from typing import Literal
 
 from rehabarm.apps.server.live import LiveHub
 from rehabarm.control.devices import VirtualSubject, parse_device
@@ -48,7 +49,8 @@ class SessionManager:
         self.runner: SessionRunner | None = None
         self.thread: threading.Thread | None = None
         self.session_id: int | None = None
-        self.status: str | None = None  #: running, finished or aborted (the latest session)
+        #: running, finished or aborted (the latest session)
+        self.status: Literal["running", "finished", "aborted"] | None = None
         self.reason = ""
         self._lock = threading.Lock()
 
@@ -111,12 +113,13 @@ class SessionManager:
             if self.session_id is None:
                 why = f"{failed[0]}" if failed else f"not started within {START_TIMEOUT_S:g} s"
                 raise SessionError(f"the session could not start: {why}")
-            return self.session_id
+            return self.session_id  # type: ignore[unreachable]  # _run sets it, on the session's thread
 
     def _run(
         self, runner: SessionRunner, started: threading.Event, failed: list[BaseException]
     ) -> None:
         """The session thread: its own store, the runner, the end told to the hub."""
+        status: Literal["running", "finished", "aborted"]
         status, reason, store = "aborted", "", None
         try:
             store = open_store(self.db_url, recover=False)
