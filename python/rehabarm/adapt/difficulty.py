@@ -276,7 +276,11 @@ class DifficultyController:
         k_next, why, arrays = self._choose(k)
         return Decision(n, k, tuple(e), k_next, why, "topsis", *arrays)
 
-    def _choose(self, k: float, limit: bool = True) -> tuple[float, str, tuple[FloatArray, ...]]:
+    def _choose(
+        self, k: float, limit: bool = True
+    ) -> tuple[
+        float, str, tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_], FloatArray]
+    ]:
         """The TOPSIS choice from the networks fitted to the history, moving from level `k`
         (at most ``max_step`` when `limit`): the chosen level, why, and the candidates' arrays
         for the record."""

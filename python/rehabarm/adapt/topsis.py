@@ -55,4 +55,5 @@ def topsis(matrix: ArrayLike, weights: ArrayLike, benefit: ArrayLike) -> FloatAr
     d_plus = np.sqrt(np.sum((v - ideal) ** 2, axis=1))
     d_minus = np.sqrt(np.sum((v - anti) ** 2, axis=1))
     total = d_plus + d_minus
-    return np.divide(d_minus, total, out=np.ones_like(total), where=total > 0)
+    closeness: FloatArray = np.divide(d_minus, total, out=np.ones_like(total), where=total > 0)
+    return closeness

@@ -9,7 +9,7 @@ grown by the robot's ``limits.wall_margin_mm``) and its travel, device frame, me
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import shapely
@@ -26,13 +26,13 @@ from rehabarm.model.workspace import Workspace
 __all__ = ["REST", "core_bench", "task_tuple", "trace_path"]
 
 
-def task_tuple(kind: str, points: ArrayLike, value: float, start_s: float) -> tuple:
+def task_tuple(kind: str, points: ArrayLike, value: float, start_s: float) -> tuple[Any, ...]:
     """A task as the core takes it: ("reach", [from, to], duration_s, start_s), ("trace",
     path, speed_m_s, start_s) or ("rest", [], 0, 0); points in metres, device frame."""
     return (kind, np.asarray(points, dtype=float).tolist(), float(value), float(start_s))
 
 
-REST = ("rest", [], 0.0, 0.0)
+REST: tuple[Any, ...] = ("rest", [], 0.0, 0.0)
 
 
 def trace_path(ws: Workspace, inset_m: float, clockwise: bool) -> NDArray[np.float64]:
@@ -42,7 +42,7 @@ def trace_path(ws: Workspace, inset_m: float, clockwise: bool) -> NDArray[np.flo
     if inner.is_empty or inner.geom_type != "Polygon":
         raise InputError(f"trace_inset_mm {inset_m * 1e3:g}: no path that far inside the workspace")
     # a negative inset (a path outside the boundary) keeps the boundary's shape
-    inner = inner.simplify(1e-4)
+    inner = cast(Polygon, inner.simplify(1e-4))  # a polygon simplifies to a polygon
     ring = orient(inner, sign=-1.0 if clockwise else 1.0).exterior
     return np.asarray(shapely.segmentize(ring, 0.01).coords)[:-1]
 

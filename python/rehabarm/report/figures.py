@@ -200,7 +200,8 @@ def plot_indicators(rounds: Sequence[RoundRecord]) -> Figure:
 def level_force_values(rs: Sequence[RoundRecord], side: str) -> np.ndarray:
     """The finite mean human forces [N] of rounds `rs` on `side` (rounds without one left out)."""
     f = np.array([r.sides[side].mean_force_human_n for r in rs if side in r.sides], dtype=float)
-    return f[np.isfinite(f)]
+    finite: np.ndarray = f[np.isfinite(f)]
+    return finite
 
 
 def plot_level_forces(rounds: Sequence[RoundRecord]) -> Figure:

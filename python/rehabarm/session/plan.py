@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,7 +32,7 @@ class PlannedRound:
     index: int
     phase: Phase
     level: int | None
-    tasks: tuple[tuple, tuple]  #: (left, right) as the core takes them
+    tasks: tuple[tuple[Any, ...], tuple[Any, ...]]  #: (left, right) as the core takes them
     duration_s: float
     movement_s: tuple[float, float]  #: when the movement is meant to happen, round time [s]
 
@@ -90,7 +91,7 @@ def _closed_length(path: NDArray[np.float64]) -> float:
     return float(np.linalg.norm(np.diff(np.vstack([path, path[:1]]), axis=0), axis=1).sum())
 
 
-def start_point(task: tuple) -> list[float]:
+def start_point(task: tuple[Any, ...]) -> list[float]:
     """Where a task begins (x, y) [m]; the origin for a rest."""
     return list(task[1][0]) if task[0] != "rest" else [0.0, 0.0]
 

@@ -53,21 +53,21 @@ def _side_columns(side: str) -> list[tuple[str, pa.DataType]]:
     return columns
 
 
+_SAMPLE_COLUMNS: list[tuple[str, pa.DataType]] = [  # typed: mypy joins these types to object
+    ("round", pa.int32()),
+    ("t_s", pa.float64()),
+    ("state", pa.uint8()),
+    ("output_scale", pa.float64()),
+    *_side_columns("left"),
+    *_side_columns("right"),
+]
+
 #: One row per tick: the round, the time since the round started, the supervisor's state
 #: (0 idle, 1 ready, 2 running, 3 paused, 4 fault) and output scale, then per handle (prefix
 #: ``left_`` / ``right_``) position, velocity, the person's force, the repulsive force, the
 #: mirror coupling's force, the commanded velocity, whether inside the field boundary, and
 #: the k and eta in force.
-SAMPLE_SCHEMA = pa.schema(
-    [
-        ("round", pa.int32()),
-        ("t_s", pa.float64()),
-        ("state", pa.uint8()),
-        ("output_scale", pa.float64()),
-        *_side_columns("left"),
-        *_side_columns("right"),
-    ]
-)
+SAMPLE_SCHEMA = pa.schema(_SAMPLE_COLUMNS)
 
 
 @dataclass(frozen=True)

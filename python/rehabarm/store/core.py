@@ -134,10 +134,11 @@ class Store:
                 sa.select(subjects.c.id, subjects.c.config).where(subjects.c.pseudonym == pseudonym)
             ).first()
             if row is None:
-                return conn.execute(
+                new_id: int = conn.execute(
                     sa.insert(subjects).returning(subjects.c.id),
                     {"pseudonym": pseudonym, "config": doc, "created_utc": now, "updated_utc": now},
                 ).scalar_one()
+                return new_id
             if to_document(row.config) != doc:
                 conn.execute(
                     sa.update(subjects)
@@ -173,10 +174,11 @@ class Store:
             ).scalar()
             if found is not None:
                 return int(found)
-            return conn.execute(
+            new_id: int = conn.execute(
                 sa.insert(setups).returning(setups.c.id),
                 {"config_hash": digest, "config": config, "created_utc": rows.utcnow()},
             ).scalar_one()
+            return new_id
 
     def start_session(
         self,
@@ -200,7 +202,7 @@ class Store:
         with self._errors("starting a session"), self._write() as conn:
             for table, value in ((subjects, subject_id), (setups, setup_id)):
                 rows.require_row(conn, table, value, self.url)
-            return conn.execute(
+            new_id: int = conn.execute(
                 sa.insert(sessions).returning(sessions.c.id),
                 {
                     "subject_id": subject_id,
@@ -219,6 +221,7 @@ class Store:
                     "process_start": rows.process_start(pid),
                 },
             ).scalar_one()
+            return new_id
 
     def sample_writer(self, session_id: int, flush_interval_s: float = 0.05) -> SampleWriter:
         """The writer of a running session's samples (one open writer per session)."""
@@ -348,9 +351,10 @@ class Store:
         """The full text of the protocol a session ran."""
         self.session(session_id)
         with self._errors(f"reading session {session_id}"), self.engine.connect() as conn:
-            return conn.execute(
+            text: str = conn.execute(
                 sa.select(sessions.c.protocol_text).where(sessions.c.id == session_id)
             ).scalar_one()
+            return text
 
     def rounds(self, session_id: int) -> list[RoundRecord]:
         """The stored rounds of a session, by index."""

@@ -113,15 +113,14 @@ def rounds_table(records: list[RoundRecord]) -> pa.Table:
 
 def events_table(records: list[EventRecord]) -> pa.Table:
     """One row per event; its values as JSON text."""
-    schema = pa.schema(
-        [
-            ("time_s", pa.float64()),
-            ("round", pa.int32()),
-            ("kind", pa.string()),
-            ("cause", pa.string()),
-            ("values", pa.string()),
-        ]
-    )
+    columns: list[tuple[str, pa.DataType]] = [  # typed: mypy joins these types to object
+        ("time_s", pa.float64()),
+        ("round", pa.int32()),
+        ("kind", pa.string()),
+        ("cause", pa.string()),
+        ("values", pa.string()),
+    ]
+    schema = pa.schema(columns)
     rows = [
         {
             "time_s": e.time_s,

@@ -143,7 +143,7 @@ def session_info(r: sa.Row[Any]) -> SessionInfo:
         subject=r.pseudonym,
         protocol=r.protocol_name,
         status=r.status,
-        started_at=aware(r.started_utc),  # type: ignore[arg-type]
+        started_at=aware(r.started_utc),  # type: ignore[arg-type]  # started_utc is NOT NULL
         finished_at=aware(r.finished_utc),
         software_version=r.software_version,
         seed=r.seed,

@@ -12,7 +12,7 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable, Iterable
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal, cast
 
 import pyarrow as pa
 import pyarrow.compute as pc
@@ -33,12 +33,14 @@ __all__ = ["SampleWriter", "compact_round", "decode_chunk", "encode_chunk"]
 #: is finished and merged into one chunk compressed with Zstandard (LZ4 without zstd), 6 times
 #: smaller than its live chunks.
 LIVE_CODEC = None
-ROUND_CODEC = next((c for c in ("zstd", "lz4") if pa.Codec.is_available(c)), None)
+ROUND_CODEC: Literal["zstd", "lz4"] | None = next(
+    (c for c in ("zstd", "lz4") if pa.Codec.is_available(c)), None
+)
 #: A writer commits at least every this many rows, whatever the interval (bounded memory).
 MAX_BUFFER_ROWS = 60_000
 
 
-def encode_chunk(table: pa.Table, codec: str | None = LIVE_CODEC) -> bytes:
+def encode_chunk(table: pa.Table, codec: Literal["zstd", "lz4"] | None = LIVE_CODEC) -> bytes:
     """`table` as the bytes of an Arrow IPC stream, buffers compressed with `codec`."""
     sink = pa.BufferOutputStream()
     with ipc.new_stream(sink, table.schema, options=ipc.IpcWriteOptions(compression=codec)) as w:
@@ -83,8 +85,8 @@ def check_samples(round_index: int, table: pa.Table) -> None:
                 if part
             )
         )
-    if table.num_rows and not pc.all(pc.equal(table["round"], round_index)).as_py():
-        rounds = sorted(set(pc.unique(table["round"]).to_pylist()))
+    if table.num_rows and not pc.all(pc.equal(table["round"], round_index)).as_py():  # type: ignore[call-overload]  # pyarrow-stubs leave out the Python int pc.equal takes
+        rounds = sorted(set(cast("list[int]", pc.unique(table["round"]).to_pylist())))  # int32
         raise InputError(f"samples: appended for round {round_index} but hold rounds {rounds}")
 
 

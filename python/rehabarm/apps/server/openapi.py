@@ -52,7 +52,7 @@ def methods(app: FastAPI, path: str) -> list[str]:
     found: set[str] = set()
     for route in app.routes:
         if isinstance(route, APIRoute) and route.path_regex.fullmatch(path):
-            found |= route.methods
+            found |= route.methods or set()  # (an APIRoute's are never None)
     return sorted(found)
 
 
@@ -73,7 +73,7 @@ def describe(app: FastAPI, protocols: Iterable[str], commands: Iterable[str]) ->
         command["schema"]["enum"] = verbs
         return schema
 
-    app.openapi = openapi  # type: ignore[method-assign]
+    app.openapi = openapi  # type: ignore[method-assign]  # FastAPI's documented way to extend the schema
 
 
 def _whole_bounds(node: Any) -> None:
