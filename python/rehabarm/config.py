@@ -182,7 +182,7 @@ def optional_fields(model: type[ConfigModel], name: str, doc: str) -> type[Confi
     descriptions kept: the settings that may override some of `model`'s, declared once."""
     fields: dict[str, Any] = {
         key: (
-            Annotated[field.annotation | None, *field.metadata],  # type: ignore[name-defined]
+            Annotated[field.annotation | None, *field.metadata],  # type: ignore[operator]  # a field's annotation is never None
             Field(None, description=field.description),
         )
         for key, field in model.model_fields.items()

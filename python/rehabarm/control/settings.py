@@ -7,7 +7,7 @@ docs/safety.md) and the coupling of mirror tasks.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import TYPE_CHECKING, Annotated, Literal
 
 from pydantic import Field
 
@@ -53,16 +53,24 @@ class FieldSettings(ConfigModel):
         return self.d0_mm * 1e-3
 
 
-LimitSettings = optional_fields(
-    BenchLimits,
-    "LimitSettings",
-    """The protocol's safety limits (docs/safety.md): each optional, and at most the robot's.
+if TYPE_CHECKING:  # mypy cannot see a model made by a call: what it reads of the one below
 
-    The robot's own limits belong to the bench (:class:`~rehabarm.model.bench.BenchLimits`, the
-    setup file's ``[limits]``); a protocol may tighten any of them, never loosen one
-    (:meth:`Protocol.limits_on`). A limit left out is the bench's.
-    """,
-)
+    class LimitSettings(ConfigModel):
+        """Each field of BenchLimits, optional (None: the bench's)."""
+
+        def __getattr__(self, name: str) -> float | None: ...
+
+else:
+    LimitSettings = optional_fields(
+        BenchLimits,
+        "LimitSettings",
+        """The protocol's safety limits (docs/safety.md): each optional, and at most the robot's.
+
+        The robot's own limits belong to the bench (:class:`~rehabarm.model.bench.BenchLimits`, the
+        setup file's ``[limits]``); a protocol may tighten any of them, never loosen one
+        (:meth:`Protocol.limits_on`). A limit left out is the bench's.
+        """,
+    )
 
 
 class CouplingSettings(ConfigModel):

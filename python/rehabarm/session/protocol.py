@@ -258,7 +258,7 @@ class Protocol(ConfigModel):
     eta: EtaSettings = Field(default_factory=EtaSettings)
     difficulty: DifficultySettings = Field(default_factory=DifficultySettings)
     indicators: IndicatorSettings = Field(default_factory=IndicatorSettings)
-    limits: LimitSettings = Field(  # type: ignore[valid-type]  # made by optional_fields
+    limits: LimitSettings = Field(
         default_factory=LimitSettings, description="at most the robot's (the bench's) limits"
     )
     recovery: RecoverySettings = Field(default_factory=RecoverySettings)

@@ -74,7 +74,7 @@ def report_cli(
     ] = None,
 ) -> None:
     """Write a session's report: index.html and its figures, offline (Figures 6-10)."""
-    from rehabarm.store import open_store  # type: ignore[import-not-found, unused-ignore]
+    from rehabarm.store import open_store
 
     store = open_store(database_url(db), create=False)
     try:
