@@ -51,6 +51,7 @@ lint: $(STAMPS)/deps
 	$(VENV)/bin/ruff check python tests bench tools
 	$(VENV)/bin/ruff format --check python tests bench tools
 	PYTHONPATH=python $(VENV)/bin/lint-imports --no-cache   # the layers (pyproject.toml)
+	$(VENV)/bin/mypy   # the types of python/rehabarm, strict, _core.pyi for the binding (pyproject.toml)
 	cargo fmt --all --check
 	rustfmt --edition 2021 --check fuzz/src/bin/*.rs
 	cargo clippy --workspace --all-targets --quiet -- -D warnings
