@@ -13,17 +13,18 @@ Examples
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import ClassVar, cast
 
 import numpy as np
 import shapely
 from numpy.typing import ArrayLike, NDArray
+from shapely.geometry import Polygon
 from shapely.geometry.polygon import orient
 
 from rehabarm.errors import InputError
 from rehabarm.model.workspace import Workspace
 
-__all__ = ["REST", "Reach", "Rest", "Task", "Trace", "trace_path"]
+__all__ = ["REST", "Reach", "Rest", "Task", "Trace", "points", "trace_path"]
 
 Point = tuple[float, float]
 
@@ -31,6 +32,11 @@ Point = tuple[float, float]
 def _point(p: ArrayLike) -> Point:
     x, y = np.asarray(p, dtype=float).reshape(2)
     return (float(x), float(y))
+
+
+def points(path: ArrayLike) -> tuple[Point, ...]:
+    """A path of (x, y) points as a task holds it."""
+    return tuple((float(x), float(y)) for x, y in np.asarray(path, dtype=float).reshape(-1, 2))
 
 
 @dataclass(frozen=True)
@@ -67,7 +73,7 @@ class Trace:
         path = np.asarray(self.path_m, dtype=float)
         if path.ndim != 2 or path.shape[1] != 2 or len(path) < 3:
             raise InputError(f"trace path of shape {path.shape}: expected 3 or more (x, y) points")
-        object.__setattr__(self, "path_m", tuple((float(x), float(y)) for x, y in path))
+        object.__setattr__(self, "path_m", points(path))
 
     @property
     def start_m(self) -> Point:
@@ -100,6 +106,6 @@ def trace_path(ws: Workspace, inset_m: float, clockwise: bool) -> NDArray[np.flo
     if inner.is_empty or inner.geom_type != "Polygon":
         raise InputError(f"trace_inset_mm {inset_m * 1e3:g}: no path that far inside the workspace")
     # a negative inset (a path outside the boundary) keeps the boundary's shape
-    inner = inner.simplify(1e-4)
+    inner = cast(Polygon, inner.simplify(1e-4))  # a polygon simplifies to a polygon
     ring = orient(inner, sign=-1.0 if clockwise else 1.0).exterior
     return np.asarray(shapely.segmentize(ring, 0.01).coords)[:-1]

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from rehabarm.control.tasks import Reach, Task, Trace, trace_path
+from rehabarm.control.tasks import Reach, Task, Trace, points, trace_path
 from rehabarm.model.subject import SIDES
 from rehabarm.model.workspace import Workspace
 from rehabarm.session.protocol import Phase, Protocol
@@ -71,7 +71,7 @@ def plan_rounds(
                 assert phase.trace_speed_mm_s is not None  # filled in for traces
                 speed = phase.trace_speed_mm_s * 1e-3
                 for side in SIDES:
-                    tasks.append(Trace(paths[side], speed, TRACE_START_S))
+                    tasks.append(Trace(points(paths[side]), speed, TRACE_START_S))
                 length = max(_closed_length(paths[s]) for s in SIDES)
                 movement = (TRACE_START_S, TRACE_START_S + length / speed)
                 allowed = movement[1]

@@ -147,7 +147,9 @@ def simulate(
     protocol = Protocol(name="simulate", phases=[Phase.from_mapping(phase, "simulate")])
     protocol.limits_on(setup.limits)  # k at most the bench's max_k
     FieldSettings.from_mapping({"eta0_per_m2": eta}, "simulate eta")
-    scores = fm_ue if isinstance(fm_ue, Mapping) else dict.fromkeys(SIDES, fm_ue)
+    scores: Mapping[str, float] = (
+        fm_ue if isinstance(fm_ue, Mapping) else dict.fromkeys(SIDES, fm_ue)
+    )
     virtual = VirtualSubject(scores, seed=seed)
     spaces = (
         dict(workspaces)
@@ -163,8 +165,8 @@ def simulate(
         [k, k], [eta, eta], setup.limits, protocol.field, protocol.coupling, LoopSettings()
     )
     device = SimDevice(virtual)
-    rounds = [(*r.tasks, r.duration_s) for r in planned]
-    out: dict[str, Any] = _core.simulate(bench, controller, device.subject, device.lag_s, rounds)
+    plan = [(*r.tasks, r.duration_s) for r in planned]
+    out: dict[str, Any] = _core.simulate(bench, controller, device.subject, device.lag_s, plan)
     return SimResult(
         round=np.asarray(out["round"]),
         t_s=np.asarray(out["t_s"]),
