@@ -5,7 +5,7 @@
 use numpy::PyReadonlyArray2;
 use pyo3::prelude::*;
 use pyo3::Borrowed;
-use rehabarm_core::{CoreError, CouplingParams, Mode};
+use rehabarm_core::{CoreError, CouplingParams, Mode, SafetyLimits};
 use rehabarm_sim::Task;
 
 use crate::raise;
@@ -24,19 +24,30 @@ pub(crate) struct BenchArg<'py> {
 }
 
 /// The supervisor's limits: `rehabarm.model.bench.BenchLimits.core()`, a dict in SI units
-/// (docs/safety.md).
-#[derive(FromPyObject, Clone, Copy)]
-#[pyo3(from_item_all)]
-pub(crate) struct LimitsArg {
-    pub max_force_n: f64,
-    pub max_speed_m_s: f64,
-    pub sensor_range_n: f64,
-    pub max_sample_age_s: f64,
-    pub clock_tolerance_s: f64,
-    pub max_clock_drift: f64,
-    pub device_timeout_s: f64,
-    pub session_timeout_s: f64,
-    pub small_force_n: f64,
+/// (docs/safety.md), with the supervisor's ramp; the walls and the travel come from the bench.
+#[derive(Clone)]
+pub(crate) struct LimitsArg(pub SafetyLimits);
+
+impl<'a, 'py> FromPyObject<'a, 'py> for LimitsArg {
+    type Error = PyErr;
+
+    fn extract(obj: Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
+        let get = |name: &str| -> PyResult<f64> { obj.get_item(name)?.extract() };
+        Ok(LimitsArg(SafetyLimits {
+            max_force_n: get("max_force_n")?,
+            max_speed_m_s: get("max_speed_m_s")?,
+            sensor_range_n: get("sensor_range_n")?,
+            max_sample_age_s: get("max_sample_age_s")?,
+            clock_tolerance_s: get("clock_tolerance_s")?,
+            max_clock_drift: get("max_clock_drift")?,
+            device_timeout_s: get("device_timeout_s")?,
+            session_timeout_s: get("session_timeout_s")?,
+            small_force_n: get("small_force_n")?,
+            ramp_s: SafetyLimits::DEFAULT_RAMP_S,
+            walls: [None, None],
+            travel_m: [[[0.0; 2]; 3]; 2],
+        }))
+    }
 }
 
 /// The repulsive field: `rehabarm.control.settings.FieldSettings` (Eq 5-6).

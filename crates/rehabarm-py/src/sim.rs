@@ -51,20 +51,10 @@ impl Bench {
     /// The controller (velocity admittance, Eq 27-29) with its mirror coupling and its
     /// supervisor on this bench.
     pub(crate) fn controller(&self, c: &ControllerArg) -> Result<Controller, CoreError> {
-        let l = c.limits;
         let safety = SafetyLimits {
-            max_force_n: l.max_force_n,
-            max_speed_m_s: l.max_speed_m_s,
-            sensor_range_n: l.sensor_range_n,
-            max_sample_age_s: l.max_sample_age_s,
-            clock_tolerance_s: l.clock_tolerance_s,
-            max_clock_drift: l.max_clock_drift,
-            device_timeout_s: l.device_timeout_s,
-            session_timeout_s: l.session_timeout_s,
-            small_force_n: l.small_force_n,
-            ramp_s: SafetyLimits::DEFAULT_RAMP_S,
             walls: [Some(self.walls[0].clone()), Some(self.walls[1].clone())],
             travel_m: self.travel_m,
+            ..c.limits.0.clone()
         };
         let config = ControllerConfig {
             boundaries: self.fields.clone(),
