@@ -1,6 +1,6 @@
 """Type stubs of the compiled core, rehabarm._core (checked by mypy.stubtest in make test)."""
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Protocol, final
 
 import numpy as np
@@ -107,19 +107,8 @@ def emulate(
     port: int,
     start_m: list[list[float]],
     travel_m: list[list[list[float]]],
-    rate_hz: float = 1000.0,
-    loss: float = 0.0,
-    seed: int = 0,
-    duration_s: float = 0.0,
-    peer_timeout_s: float = 1.0,
-    clock_offset_s: float = 0.0,
-    clock_drift_ppm: float = 0.0,
-    clock_fault: str = "none",
-    clock_fault_at_s: float = 0.0,
-    clock_step_s: float = 0.0,
-    estop: tuple[float, float] | None = None,
-    silence: tuple[float, float] | None = None,
-    on_listen: Any = None,
+    settings: object,
+    on_listen: Callable[[], None] | None = None,
 ) -> dict[str, int]: ...
 
 @final

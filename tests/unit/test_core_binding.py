@@ -9,6 +9,8 @@ from pathlib import Path
 
 import rehabarm
 from rehabarm import _core
+from rehabarm.control.devices import SimDevice
+from rehabarm.control.emulator import EmulatorSettings
 from rehabarm.control.settings import CouplingSettings
 
 
@@ -38,10 +40,19 @@ def test_public_api_names_resolve() -> None:
 def python_defaults() -> dict[str, float]:
     """The Python settings' defaults that the core states too, under the core's names."""
     coupling = CouplingSettings()
+    emulator = EmulatorSettings()
     return {
         "coupling_stiffness_n_m": coupling.stiffness_n_m,
         "coupling_damping_ns_m": coupling.damping_ns_m,
         "coupling_max_force_n": coupling.max_force_n,
+        "sim_lag_s": SimDevice().lag_s,
+        "emulator_rate_hz": emulator.rate_hz,
+        "emulator_loss": emulator.loss,
+        "emulator_duration_s": emulator.duration_s,
+        "emulator_peer_timeout_s": emulator.peer_timeout_s,
+        "emulator_clock_offset_s": emulator.clock_offset_s,
+        "emulator_clock_drift_ppm": emulator.clock_drift_ppm,
+        "emulator_clock_fault_at_s": emulator.clock_fault_at_s,
     }
 
 

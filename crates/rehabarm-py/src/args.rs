@@ -178,3 +178,21 @@ impl<'a, 'py> FromPyObject<'a, 'py> for TaskArg {
         Ok(TaskArg(task))
     }
 }
+
+/// The emulator's settings: `rehabarm.control.emulator.EmulatorSettings` (its clock's drift in
+/// ppm, its fault by name; the core checks the ranges).
+#[derive(FromPyObject)]
+pub(crate) struct EmulatorArg {
+    pub rate_hz: f64,
+    pub loss: f64,
+    pub seed: u64,
+    pub duration_s: f64,
+    pub peer_timeout_s: f64,
+    pub clock_offset_s: f64,
+    pub clock_drift_ppm: f64,
+    pub clock_fault: String,
+    pub clock_fault_at_s: f64,
+    pub clock_step_s: f64,
+    pub estop: Option<(f64, f64)>,
+    pub silence: Option<(f64, f64)>,
+}

@@ -313,6 +313,9 @@ fn core_defaults() -> BTreeMap<&'static str, f64> {
         ("supervisor_ramp_s", SafetyLimits::DEFAULT_RAMP_S),
         ("sim_lag_s", SimDevice::DEFAULT_LAG_S),
     ])
+    .into_iter()
+    .chain(sim::emulator_defaults())
+    .collect()
 }
 
 /// The `rehabarm._core` extension module.

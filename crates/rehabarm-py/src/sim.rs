@@ -10,7 +10,7 @@ use rehabarm_core::{
 };
 use rehabarm_sim::{run_rounds, RoundSpec, Row, SimDevice, SubjectParams, VirtualSubject};
 
-use crate::args::{BenchArg, ControllerArg, SubjectArg, TaskArg};
+use crate::args::{BenchArg, ControllerArg, EmulatorArg, SubjectArg, TaskArg};
 use crate::{core_error, raise};
 
 fn polygon(
@@ -159,90 +159,80 @@ pub fn simulate<'py>(
     Ok(out)
 }
 
-/// The emulator's clock as Python describes it: ("none" | "freeze" | "back" | "ahead") with
-/// its start and step, beside an offset and a drift (docs/protocol.md, `rehabarm emulate`).
-fn emulator_clock(
-    py: Python<'_>,
-    offset_s: f64,
-    drift_ppm: f64,
-    fault: &str,
-    fault_at_s: f64,
-    step_s: f64,
-) -> PyResult<rehabarm_sim::EmulatorClock> {
-    use rehabarm_sim::ClockFault;
-    let fault = match fault {
+/// The emulator's settings as the core takes them: its clock's fault from its name, its drift
+/// from ppm, its windows from (at_s, for_s).
+fn emulator_config(py: Python<'_>, s: &EmulatorArg) -> PyResult<rehabarm_sim::EmulatorConfig> {
+    use rehabarm_sim::{ClockFault, EmulatorClock, EmulatorConfig, Window};
+    let fault = match s.clock_fault.as_str() {
         "none" => None,
         "freeze" => Some(ClockFault::Freeze),
-        "back" => Some(ClockFault::StepBack { step_s }),
-        "ahead" => Some(ClockFault::StepAhead { step_s }),
-        _ => {
-            let why = format!("clock fault {fault:?}: expected none, freeze, back or ahead");
+        "back" => Some(ClockFault::StepBack {
+            step_s: s.clock_step_s,
+        }),
+        "ahead" => Some(ClockFault::StepAhead {
+            step_s: s.clock_step_s,
+        }),
+        other => {
+            let why = format!("clock fault {other:?}: expected none, freeze, back or ahead");
             return Err(raise(py, "InputError", why, "", &[]));
         }
     };
-    Ok(rehabarm_sim::EmulatorClock {
-        offset_s,
-        drift: drift_ppm * 1e-6,
-        fault,
-        fault_at_s,
+    let window = |w: Option<(f64, f64)>| w.map(|(at_s, for_s)| Window { at_s, for_s });
+    Ok(EmulatorConfig {
+        rate_hz: s.rate_hz,
+        loss: s.loss,
+        seed: s.seed,
+        duration_s: s.duration_s,
+        peer_timeout_s: s.peer_timeout_s,
+        clock: EmulatorClock {
+            offset_s: s.clock_offset_s,
+            drift: s.clock_drift_ppm * 1e-6,
+            fault,
+            fault_at_s: s.clock_fault_at_s,
+        },
+        estop: window(s.estop),
+        silence: window(s.silence),
     })
 }
 
+/// The emulator's defaults by name, in Python's units (`_core.core_defaults()`).
+pub(crate) fn emulator_defaults() -> [(&'static str, f64); 7] {
+    let d = rehabarm_sim::EmulatorConfig::default();
+    [
+        ("emulator_rate_hz", d.rate_hz),
+        ("emulator_loss", d.loss),
+        ("emulator_duration_s", d.duration_s),
+        ("emulator_peer_timeout_s", d.peer_timeout_s),
+        ("emulator_clock_offset_s", d.clock.offset_s),
+        ("emulator_clock_drift_ppm", d.clock.drift * 1e6),
+        ("emulator_clock_fault_at_s", d.clock.fault_at_s),
+    ]
+}
+
 /// Serve the UDP robot protocol from a simulated robot with resting virtual subjects, until
-/// `duration_s` has passed (0: until interrupted); `on_listen()` is called once the settings
-/// are checked and the socket is bound. Returns the emulator's counters.
+/// `settings.duration_s` has passed (0: until interrupted); `on_listen()` is called once the
+/// settings are checked and the socket is bound. Returns the emulator's counters.
 #[pyfunction]
-#[allow(clippy::too_many_arguments)]
-#[pyo3(signature = (host, port, start_m, travel_m, rate_hz=1000.0, loss=0.0, seed=0,
-                    duration_s=0.0, peer_timeout_s=1.0, clock_offset_s=0.0, clock_drift_ppm=0.0,
-                    clock_fault="none", clock_fault_at_s=0.0, clock_step_s=0.0, estop=None,
-                    silence=None, on_listen=None))]
+#[pyo3(signature = (host, port, start_m, travel_m, settings, on_listen=None))]
 pub fn emulate<'py>(
     py: Python<'py>,
     host: String,
     port: u16,
     start_m: [[f64; 3]; 2],
     travel_m: [[[f64; 2]; 3]; 2],
-    rate_hz: f64,
-    loss: f64,
-    seed: u64,
-    duration_s: f64,
-    peer_timeout_s: f64,
-    clock_offset_s: f64,
-    clock_drift_ppm: f64,
-    clock_fault: &str,
-    clock_fault_at_s: f64,
-    clock_step_s: f64,
-    estop: Option<(f64, f64)>,
-    silence: Option<(f64, f64)>,
+    settings: EmulatorArg,
     on_listen: Option<Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     use std::sync::atomic::{AtomicBool, Ordering};
     use std::sync::Arc;
 
-    let config = rehabarm_sim::EmulatorConfig {
-        rate_hz,
-        loss,
-        seed,
-        duration_s,
-        peer_timeout_s,
-        clock: emulator_clock(
-            py,
-            clock_offset_s,
-            clock_drift_ppm,
-            clock_fault,
-            clock_fault_at_s,
-            clock_step_s,
-        )?,
-        estop: estop.map(|(at_s, for_s)| rehabarm_sim::Window { at_s, for_s }),
-        silence: silence.map(|(at_s, for_s)| rehabarm_sim::Window { at_s, for_s }),
-    };
+    let config = emulator_config(py, &settings)?;
     config
         .validate()
         .map_err(|e| core_error(py, e, "emulate"))?;
     let subjects = [
-        VirtualSubject::new(SubjectParams::healthy(), seed.wrapping_mul(2)),
-        VirtualSubject::new(SubjectParams::healthy(), seed.wrapping_mul(2) + 1),
+        VirtualSubject::new(SubjectParams::healthy(), settings.seed.wrapping_mul(2)),
+        VirtualSubject::new(SubjectParams::healthy(), settings.seed.wrapping_mul(2) + 1),
     ];
     let sim = SimDevice::new(subjects, start_m, travel_m, SimDevice::DEFAULT_LAG_S)
         .map_err(|e| core_error(py, e, ""))?;

@@ -21,8 +21,8 @@ from rehabarm.apps.cli.common import (
     load_setup,
     load_subject,
 )
+from rehabarm.control.emulator import EmulatorSettings, emulate
 from rehabarm.errors import InputError
-from rehabarm.model.subject import SIDES
 
 
 @app.command()
@@ -86,37 +86,41 @@ def simulate(
     )
 
 
-@app.command()
-def emulate(
+#: The emulator's defaults, the core's (the options' defaults).
+EMU = EmulatorSettings()
+
+
+@app.command("emulate")
+def emulate_command(
     port: Annotated[int, typer.Option("--port", help="UDP port to serve on.")] = 9870,
     host: Annotated[str, typer.Option("--host", help="Address to serve on.")] = "127.0.0.1",
     setup: SetupOpt = None,
-    loss: Annotated[float, typer.Option("--loss", help="Fraction of samples to drop.")] = 0.0,
-    rate_hz: Annotated[float, typer.Option("--rate-hz", help="Sample rate [Hz].")] = 1000.0,
+    loss: Annotated[float, typer.Option("--loss", help="Fraction of samples to drop.")] = EMU.loss,
+    rate_hz: Annotated[float, typer.Option("--rate-hz", help="Sample rate [Hz].")] = EMU.rate_hz,
     duration_s: Annotated[
         float, typer.Option("--duration-s", help="Stop after this long (0: until Ctrl-C).")
-    ] = 0.0,
+    ] = EMU.duration_s,
     seed: SeedOpt = 0,
     peer_timeout_s: Annotated[
         float,
         typer.Option("--peer-timeout-s", help="Silence of the peer served before another may."),
-    ] = 1.0,
+    ] = EMU.peer_timeout_s,
     clock_offset_s: Annotated[
         float, typer.Option("--clock-offset-s", help="The clock's reading at the start [s].")
-    ] = 0.0,
+    ] = EMU.clock_offset_s,
     clock_drift_ppm: Annotated[
         float, typer.Option("--clock-drift-ppm", help="The clock's drift (negative: slow).")
-    ] = 0.0,
+    ] = EMU.clock_drift_ppm,
     clock_fault: Annotated[
         str,
         typer.Option("--clock-fault", help="none, freeze, back (step back) or ahead (step ahead)."),
-    ] = "none",
+    ] = EMU.clock_fault,
     clock_fault_at_s: Annotated[
         float, typer.Option("--clock-fault-at-s", help="When the clock fault starts [s].")
-    ] = 0.0,
+    ] = EMU.clock_fault_at_s,
     clock_step_s: Annotated[
         float, typer.Option("--clock-step-s", help="The step of back or ahead [s].")
-    ] = 0.0,
+    ] = EMU.clock_step_s,
     estop: Annotated[
         tuple[float, float] | None,
         typer.Option("--estop", help="Press the e-stop input AT_S FOR_S after the start [s]."),
@@ -132,19 +136,20 @@ def emulate(
     --estop and --silence press the robot's e-stop or cut the link for a while, to try the
     supervisor's checks and a session's recovery (docs/safety.md).
     """
-    from rehabarm import _core
     from rehabarm.session.protocol import PAPER_TARGETS_LEFT_MM
 
     if not 0 < port < 65536:
         raise InputError(f"--port {port}: expected 1..65535")
     if not 0.0 <= loss <= 1.0:
         raise InputError(f"--loss {loss:g}: expected a fraction in [0, 1]")
-    stp = load_setup(setup)
-    start = [
-        [sign * x * 1e-3, y * 1e-3, stp.plane_z_m]
-        for sign, (x, y) in ((1.0, PAPER_TARGETS_LEFT_MM[0]), (-1.0, PAPER_TARGETS_LEFT_MM[0]))
-    ]
-    travel = [stp.travel_m(s).tolist() for s in SIDES]
+    settings = EmulatorSettings(
+        rate_hz=rate_hz, loss=loss, seed=seed, duration_s=duration_s,
+        peer_timeout_s=peer_timeout_s, clock_offset_s=clock_offset_s,
+        clock_drift_ppm=clock_drift_ppm, clock_fault=clock_fault,
+        clock_fault_at_s=clock_fault_at_s, clock_step_s=clock_step_s,
+        estop=estop, silence=silence,
+    )  # fmt: skip
+    (x, y) = PAPER_TARGETS_LEFT_MM[0]  # each handle at its start target, mirrored about x = 0
 
     def listening() -> None:  # the settings checked and the socket bound
         print(
@@ -153,11 +158,5 @@ def emulate(
             flush=True,
         )
 
-    stats = _core.emulate(
-        host, port, start, travel, rate_hz=rate_hz, loss=loss, seed=seed, duration_s=duration_s,
-        peer_timeout_s=peer_timeout_s, clock_offset_s=clock_offset_s,
-        clock_drift_ppm=clock_drift_ppm, clock_fault=clock_fault,
-        clock_fault_at_s=clock_fault_at_s, clock_step_s=clock_step_s, estop=estop,
-        silence=silence, on_listen=listening,
-    )  # fmt: skip
+    stats = emulate(settings, load_setup(setup), host, port, [(x, y), (-x, y)], listening)
     typer.echo(json.dumps(stats))
