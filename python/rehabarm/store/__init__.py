@@ -15,7 +15,8 @@ Example
 """
 
 from rehabarm.store.connect import DEFAULT_URL
-from rehabarm.store.core import ABORT_REASON, Store, config_hash, open_store
+from rehabarm.store.core import ABORT_REASON, Store, config_hash
+from rehabarm.store.opening import open_store
 from rehabarm.store.samples import SampleWriter
 from rehabarm.store.subjects import StoredSubject
 

@@ -1,4 +1,4 @@
-"""The session store: :func:`open_store` and :class:`Store`."""
+"""The session store: :class:`Store`, made by :func:`rehabarm.store.opening.open_store`."""
 
 from __future__ import annotations
 
@@ -32,7 +32,7 @@ from rehabarm.store.schema import (
 )
 from rehabarm.store.subjects import StoredSubject
 
-__all__ = ["ABORT_REASON", "Store", "config_hash", "open_store"]
+__all__ = ["ABORT_REASON", "Store", "config_hash"]
 
 #: The reason given to a session whose process died while it ran.
 ABORT_REASON = "process ended without finishing the session"
@@ -45,61 +45,6 @@ def _check_pseudonym(pseudonym: Any) -> None:
             f"pseudonym {pseudonym!r}: expected a code of 1-64 letters, digits, '_', '.', "
             "'-' (no spaces: a pseudonym, never a name)"
         )
-
-
-def open_store(
-    url: str | os.PathLike[str] = connect.DEFAULT_URL,
-    *,
-    create: bool = True,
-    min_free_mb: float = 200.0,
-    synchronous: connect.Synchronous = "full",
-    recover: bool = True,
-) -> Store:
-    """Open the session database at `url`, ready to write, or raise StoreError.
-
-    Parameters
-    ----------
-    url : str or path
-        ``sqlite:///PATH``, a bare path (SQLite), or ``postgresql+psycopg://USER@HOST/DB``.
-    create : bool
-        Create a missing SQLite file (False: StoreError instead).
-    min_free_mb : float
-        SQLite: refuse a disk with less free space than this [MB].
-    synchronous : {"full", "normal"}
-        SQLite's ``PRAGMA synchronous``: "full" survives power loss, "normal" only a crash of
-        the process (docs/guide/storage.md).
-    recover : bool
-        Mark the sessions that a dead process left "running" on this host as aborted.
-
-    Before anything is written, it connects, refuses a schema newer than this rehabarm,
-    upgrades an older one, and makes a probe write that it rolls back.
-    """
-    from rehabarm import __version__
-
-    parsed = connect.normalise_url(url)
-    shown = connect.display_url(parsed)
-    if parsed.get_backend_name() == "sqlite":
-        connect.check_sqlite_path(parsed, create=create, min_free_mb=min_free_mb)
-    engine = connect.create_engine(parsed, synchronous=synchronous)
-    try:
-        with connect.database_errors(shown, "opening the database", parsed.password):
-            immediate = engine.connect().execution_options(sqlite_begin="BEGIN IMMEDIATE")
-            with immediate as conn, conn.begin():
-                connect.migrate(conn, shown, __version__)
-            with engine.connect() as conn, conn.begin() as probe:
-                now = rows.utcnow()
-                conn.execute(
-                    sa.insert(subjects),
-                    {"pseudonym": "probe", "config": {}, "created_utc": now, "updated_utc": now},
-                )
-                probe.rollback()
-        store = Store(engine, shown, parsed.password)
-        if recover:
-            store.recover()
-    except BaseException:
-        engine.dispose()
-        raise
-    return store
 
 
 def config_hash(config: dict[str, Any]) -> str:
