@@ -170,7 +170,7 @@ class Store:
         self._running(session_id)
         if session_id in self._writers:
             raise InputError(f"session {session_id} already has an open sample writer")
-        writer = SampleWriter(self, session_id, flush_interval_s, self._forget)
+        writer = SampleWriter(self.engine, self._errors, session_id, flush_interval_s, self._forget)
         self._writers[session_id] = writer
         return writer
 

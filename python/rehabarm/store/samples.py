@@ -12,7 +12,7 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable, Iterable
-from typing import TYPE_CHECKING
+from contextlib import AbstractContextManager
 
 import pyarrow as pa
 import pyarrow.compute as pc
@@ -22,9 +22,6 @@ import sqlalchemy as sa
 from rehabarm.errors import InputError, StoreError
 from rehabarm.session.records import SAMPLE_SCHEMA
 from rehabarm.store.schema import sample_chunks
-
-if TYPE_CHECKING:
-    from rehabarm.store.core import Store
 
 __all__ = ["SampleWriter", "compact_round", "decode_chunk", "encode_chunk"]
 
@@ -96,11 +93,16 @@ class SampleWriter:
     :meth:`close` and :meth:`Store.finish_round`. A crash (even SIGKILL) therefore loses the
     rows appended since the last commit: at most `flush_interval_s` plus the time between two
     appends. Thread-safe.
+
+    The writer holds a connection of `engine` of its own; `errors` is the store's context in
+    which a database error becomes a StoreError (given what is being done), `on_close` is called
+    once the writer is closed.
     """
 
     def __init__(
         self,
-        store: Store,
+        engine: sa.Engine,
+        errors: Callable[[str], AbstractContextManager[None]],
         session_id: int,
         flush_interval_s: float,
         on_close: Callable[[SampleWriter], None],
@@ -109,15 +111,15 @@ class SampleWriter:
             raise InputError(f"flush_interval_s {flush_interval_s!r}: expected a time >= 0 [s]")
         self.session_id = session_id
         self.flush_interval_s = float(flush_interval_s)
-        self._store = store
+        self._errors = errors
         self._on_close = on_close
         self._lock = threading.Lock()
         self._buffer: list[pa.Table] = []
         self._rows = 0
         self._round: int | None = None
         self._closed = False
-        with store._errors(f"opening the sample writer of session {session_id}"):
-            self._conn = store.engine.connect()
+        with errors(f"opening the sample writer of session {session_id}"):
+            self._conn = engine.connect()
             top = self._conn.execute(
                 sa.select(sa.func.max(sample_chunks.c.seq)).where(
                     sample_chunks.c.session_id == session_id
@@ -189,7 +191,7 @@ class SampleWriter:
             "rows": table.num_rows,
             "data": encode_chunk(table),
         }
-        with self._store._errors(f"writing samples of session {self.session_id}"):
+        with self._errors(f"writing samples of session {self.session_id}"):
             try:
                 self._conn.execute(sa.insert(sample_chunks), row)
                 self._conn.commit()
