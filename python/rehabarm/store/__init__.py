@@ -17,6 +17,7 @@ Example
 from rehabarm.store.connect import DEFAULT_URL
 from rehabarm.store.core import ABORT_REASON, Store, config_hash
 from rehabarm.store.opening import open_store
+from rehabarm.store.reader import SessionReader
 from rehabarm.store.samples import SampleWriter
 from rehabarm.store.subjects import StoredSubject
 
@@ -24,6 +25,7 @@ __all__ = [
     "ABORT_REASON",
     "DEFAULT_URL",
     "SampleWriter",
+    "SessionReader",
     "Store",
     "StoredSubject",
     "config_hash",

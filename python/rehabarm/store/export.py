@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import pyarrow as pa
 import pyarrow.csv as pacsv
@@ -20,10 +20,8 @@ import pyarrow.parquet as pq
 from rehabarm.assess.indicators import INDICATOR_KEYS
 from rehabarm.errors import InputError
 from rehabarm.session.records import SAMPLE_SCHEMA, EventRecord, RoundRecord
+from rehabarm.store.reader import SessionReader
 from rehabarm.store.schema import to_document
-
-if TYPE_CHECKING:
-    from rehabarm.store.core import Store
 
 __all__ = ["FORMATS", "events_table", "export_session", "rounds_table"]
 
@@ -142,11 +140,15 @@ def _write(table: pa.Table, path: Path, fmt: str) -> None:
         pacsv.write_csv(table, path)
 
 
-def export_session(store: Store, session_id: int, out_dir: Path, fmt: str) -> list[Path]:
-    """Write session.json, rounds, events and samples of a session to `out_dir`."""
+def export_session(reader: SessionReader, session_id: int, out_dir: Path, fmt: str) -> list[Path]:
+    """Write session.json, rounds, events and samples of a session to `out_dir`.
+
+    `reader` is anything with the read methods of :class:`~rehabarm.store.reader.SessionReader`
+    (a :class:`~rehabarm.store.Store`, or records held in memory).
+    """
     if fmt not in FORMATS:
         raise InputError(f"format {fmt!r}: expected one of {', '.join(FORMATS)}")
-    info = store.session(session_id)
+    info = reader.session(session_id)
     out_dir.mkdir(parents=True, exist_ok=True)
     meta = {
         "id": info.id,
@@ -160,23 +162,23 @@ def export_session(store: Store, session_id: int, out_dir: Path, fmt: str) -> li
         "seed": info.seed,
         "rounds": info.rounds,
         "config": to_document(info.config),
-        "protocol_text": store.protocol_text(session_id),
-        "database": store.url,
+        "protocol_text": reader.protocol_text(session_id),
+        "database": reader.url,
     }
     paths = [out_dir / "session.json"]
     paths[0].write_text(json.dumps(meta, indent=2, allow_nan=False) + "\n", encoding="utf-8")
     for name, table in (
-        ("rounds", rounds_table(store.rounds(session_id))),
-        ("events", events_table(store.events(session_id))),
+        ("rounds", rounds_table(reader.rounds(session_id))),
+        ("events", events_table(reader.events(session_id))),
     ):
         paths.append(out_dir / f"{name}.{fmt}")
         _write(table, paths[-1], fmt)
     paths.append(out_dir / f"samples.{fmt}")
-    _write_samples(store, session_id, paths[-1], fmt)
+    _write_samples(reader, session_id, paths[-1], fmt)
     return paths
 
 
-def _write_samples(store: Store, session_id: int, path: Path, fmt: str) -> None:
+def _write_samples(reader: SessionReader, session_id: int, path: Path, fmt: str) -> None:
     """The samples chunk by chunk, so a long session need not fit in memory."""
     writer: pq.ParquetWriter | pacsv.CSVWriter
     if fmt == "parquet":
@@ -186,7 +188,7 @@ def _write_samples(store: Store, session_id: int, path: Path, fmt: str) -> None:
     pending: list[pa.Table] = []
     rows = 0
     with writer:
-        for table in store.iter_samples(session_id):
+        for table in reader.iter_samples(session_id):
             pending.append(table)
             rows += table.num_rows
             if rows >= 65_536:  # row groups of a useful size, not one per live chunk
