@@ -10,8 +10,8 @@ browser draws as a therapist's does while it measures. In that page, for each fr
 * **HTTP polling** (the peer): the same page fetching ``GET /api/live/latest`` every 33 ms
   (30 Hz) for as long; each frame counted once, at its first receipt.
 
-Median and p99 of each, the frames per second that arrived, and the ratio. The goal (issue 8):
-under 100 ms at 30 Hz. Run: ``make bench`` (or ``python bench/bench_live.py [--seconds S]``).
+Median and p99 of each, the frames per second that arrived, and the ratio. The goal: under
+100 ms at 30 Hz. Run: ``make bench`` (or ``python bench/bench_live.py [--seconds S]``).
 """
 
 from __future__ import annotations
@@ -166,7 +166,7 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=20.0, help="each measurement [s]")
     args = parser.parse_args()
     if args.seconds < 20:
-        raise SystemExit("--seconds: at least 20 (issue 8)")
+        raise SystemExit(f"--seconds {args.seconds:g}: expected at least 20 [s]")
     with tempfile.TemporaryDirectory() as tmp:
         process, base = serve(Path(tmp))
         try:

@@ -475,8 +475,8 @@ def test_the_mirror_leader_is_the_side_the_subject_is_not_affected_on(
     tmp_path: Path, subject: Subject, spaces
 ) -> None:
     """The affected side comes from the subject, not from the scores: a subject affected on the
-    left with the default (healthy) scores follows with the left, the right leading. Before,
-    the left led whenever the scores were equal. Scores that disagree with it are refused."""
+    left with the default (healthy) scores follows with the left, the right leading. Scores that
+    disagree with it are refused."""
     source = write_protocol(tmp_path, mirror_protocol("unaffected"))
     left = subject.model_copy(update={"affected_side": "left"})
     result = SessionRunner(

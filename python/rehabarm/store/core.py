@@ -237,7 +237,7 @@ class Store:
             )
 
     def recover(self) -> list[int]:
-        """Abort the sessions left "running" by a process of this host that no longer runs.
+        """Abort the sessions left "running" by a process of this host that has ended.
 
         Each gets the reason :data:`ABORT_REASON` and a ``session``/``Aborted`` event; its
         stored rounds and samples stay. Returns their ids.

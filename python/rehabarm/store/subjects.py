@@ -1,4 +1,4 @@
-"""The subjects of the store as the dashboard edits them: add, list, read, update (issue 8).
+"""The subjects of the store as the dashboard edits them: add, list, read, update.
 
 The statements behind :meth:`Store.add_subject`, :meth:`Store.subjects`, :meth:`Store.subject`
 and :meth:`Store.update_subject`; a subject is a pseudonym (never a name) and a config document.

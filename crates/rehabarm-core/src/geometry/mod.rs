@@ -41,7 +41,8 @@ pub struct Obstacle<const D: usize> {
     pub inside: bool,
 }
 
-/// A closed boundary around an interior reference point (a polygon now; a mesh in 3-D later).
+/// A closed boundary around an interior reference point, in `D` dimensions (the planar
+/// [`Polygon`] is one).
 pub trait Boundary<const D: usize> {
     /// The obstacle of position `p`.
     ///

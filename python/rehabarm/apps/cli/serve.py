@@ -16,7 +16,7 @@ from rehabarm.apps.cli.common import (
 )
 from rehabarm.errors import InputError
 
-# -- rehabarm serve: the therapist's dashboard (rehabarm.apps.server, issue 8) ---------------------
+# -- rehabarm serve: the therapist's dashboard (rehabarm.apps.server) ------------------------------
 
 
 @app.command("serve")

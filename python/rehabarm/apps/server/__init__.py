@@ -1,4 +1,4 @@
-"""The therapist's dashboard: a web page that runs and watches a session (issue 8).
+"""The therapist's dashboard: a web page that runs and watches a session.
 
 ``rehabarm serve`` (:func:`run`) serves the API, the live WebSocket and the page from
 :func:`create_app`; docs/guide/dashboard.md says how to start it, the security model, the API

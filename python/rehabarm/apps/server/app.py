@@ -1,4 +1,4 @@
-"""The dashboard's routes: the REST API, the live WebSocket and the page (issue 8).
+"""The dashboard's routes: the REST API, the live WebSocket and the page.
 
 docs/guide/dashboard.md lists them; :mod:`rehabarm.apps.server.messages` is their schema. Routes
 that touch the database or build workspaces are plain functions (FastAPI runs them in its

@@ -1,5 +1,5 @@
 """What the dashboard's routes share: the store, the live hub, the session manager, the
-protocols and the caches of workspaces and reports (issue 8)."""
+protocols and the caches of workspaces and reports."""
 
 from __future__ import annotations
 

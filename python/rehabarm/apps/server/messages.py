@@ -1,4 +1,4 @@
-"""The dashboard's wire schema: every REST payload and WebSocket message, defined once (issue 8).
+"""The dashboard's wire schema: every REST payload and WebSocket message, defined once.
 
 The server builds its answers and messages from these models; :func:`javascript` renders the
 browser's side of the same schema, ``static/messages.js`` (field names of each message and a

@@ -1,4 +1,4 @@
-"""The dashboard's guard: the bind check, the access token, CSRF and Host checks (issue 8).
+"""The dashboard's guard: the bind check, the access token, CSRF and Host checks.
 
 * Bind: 127.0.0.1, ::1 or localhost by default; any other address only with a token of at
   least :data:`MIN_TOKEN_CHARS` characters (:func:`check_bind`), else the server refuses to
