@@ -52,6 +52,7 @@ lint: $(STAMPS)/deps
 	$(VENV)/bin/ruff format --check python tests bench tools
 	PYTHONPATH=python $(VENV)/bin/lint-imports --no-cache   # the layers (pyproject.toml)
 	$(VENV)/bin/mypy   # the types of python/rehabarm, strict, _core.pyi for the binding (pyproject.toml)
+	$(PY) tools/file_sizes.py   # no source file over 500 lines (generated ones aside)
 	cargo fmt --all --check
 	rustfmt --edition 2021 --check fuzz/src/bin/*.rs
 	cargo clippy --workspace --all-targets --quiet -- -D warnings

@@ -1,4 +1,4 @@
-"""Helpers of the dashboard server's tests (issue 8): a tiny protocol, an app, a subject, and
+"""Helpers of the dashboard server's tests: a tiny protocol, an app, a subject, and
 ``rehabarm serve`` itself in a process of its own."""
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """``rehabarm session run`` as a user runs it: errors before the robot moves, a SIGKILL in the
-middle of a session, and the chain run -> list -> report -> export (issue 7)."""
+middle of a session, and the chain run -> list -> report -> export."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The paper's two experiments in silico, for its two virtual healthy subjects (issue 7).
+"""The paper's two experiments in silico, for its two virtual healthy subjects.
 
 What the paper reports (NOTES.md, "The experiments") is the independent truth here: eta 400 ->
 530 / 560 within 8-10 rounds; k growing with the task's speed (Tables 1-2); RMSE over the 40
@@ -85,7 +85,7 @@ def test_rmse_of_duration_within_twice_the_papers(sessions):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 7, not met: 17 (1750 mm) and 15 (1780 mm) of 18 paired t-tests give p < 0.05; "
+    reason="not met: 17 (1750 mm) and 15 (1780 mm) of 18 paired t-tests give p < 0.05; "
     "the mean hand force grows with the task's speed, 2.18, 2.21, 2.27, 2.44 N per level (1750 "
     "mm), by more than ten pairs of rounds hide (docs/guide/sessions.md)",
 )

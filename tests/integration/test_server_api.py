@@ -1,4 +1,4 @@
-"""The dashboard's REST API (issue 8): every endpoint, good and bad input, a session run
+"""The dashboard's REST API: every endpoint, good and bad input, a session run
 through it in real time, and the operator's commands.
 
 The truth is the library underneath: the store (read back with open_store), the workspace

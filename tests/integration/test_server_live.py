@@ -1,4 +1,4 @@
-"""The dashboard's live stream (issue 8): /ws/live during a real-time simulated session, and the
+"""The dashboard's live stream: /ws/live during a real-time simulated session, and the
 hub's queues under a client that does not read.
 
 Truth: the session's stored rounds and the subject's workspace (the API's, itself checked

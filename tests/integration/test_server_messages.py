@@ -1,4 +1,4 @@
-"""The dashboard's wire schema (issue 8, STYLE.md rule 12): the committed static/messages.js is
+"""The dashboard's wire schema (STYLE.md rule 12): the committed static/messages.js is
 the one messages.py renders, and its checkMessage, run in node, accepts the server's messages
 and throws on an unknown type or a missing field."""
 

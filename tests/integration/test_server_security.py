@@ -1,4 +1,4 @@
-"""The dashboard's security (issue 8): the bind check, the token, CSRF, Origin and Host."""
+"""The dashboard's security: the bind check, the token, CSRF, Origin and Host."""
 
 from __future__ import annotations
 

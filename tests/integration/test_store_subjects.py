@@ -1,4 +1,4 @@
-"""The store's subjects as the dashboard edits them (issue 8): add, list, read, update.
+"""The store's subjects as the dashboard edits them: add, list, read, update.
 
 Each test runs on a fresh SQLite file and a fresh PostgreSQL database (tests/pg.py); the truth
 is what was written.

@@ -1,4 +1,4 @@
-"""The dashboard in real Chromium (issue 8): what a therapist does, through the page only.
+"""The dashboard in real Chromium: what a therapist does, through the page only.
 
 ``rehabarm serve`` runs in a subprocess on a free port with a fresh SQLite file and a tiny
 protocol (short reaches, simulated robot, real time). Playwright drives Debian's

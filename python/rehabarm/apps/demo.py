@@ -29,7 +29,7 @@ from rehabarm.report.plots import plot_workspaces, save
 from rehabarm.session.events import RoundFinished, SessionEvent
 from rehabarm.session.protocol import PAPER_TARGETS_MM, read_protocol
 from rehabarm.session.runner import RunOptions, SessionRunner
-from rehabarm.store import open_store
+from rehabarm.store import DEFAULT_URL, open_store
 
 __all__ = ["DEMO_HEIGHTS_MM", "run_demo"]
 
@@ -76,7 +76,7 @@ def _subject_summary(
 def run_demo(
     out: Path,
     *,
-    db: str = "sqlite:///rehabarm.db",
+    db: str = DEFAULT_URL,
     seed: int = 0,
     samples: int = 1_000_000,
     progress: bool = True,

@@ -16,7 +16,7 @@ Rounds, with the paper's targets (left [-400, 200] and [-230, 50] mm, right mirr
 The rounds are planned as a session plans a phase of them (:mod:`rehabarm.session.plan`).
 
 The hard wall of the supervisor is the workspace boundary grown by the bench's
-``limits.wall_margin_mm`` (:func:`rehabarm.control.tasks.core_bench`).
+``limits.wall_margin_mm`` (:func:`rehabarm.control.core_args.core_bench`).
 """
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ import threading
 import time
 from collections.abc import Callable, Iterable
 from contextlib import AbstractContextManager
-from typing import TYPE_CHECKING, Literal, cast
+from typing import Literal, cast
 
 import pyarrow as pa
 import pyarrow.compute as pc

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from rehabarm.apps.server.security import check_bind, check_token
+from rehabarm.store import DEFAULT_URL
 
 if TYPE_CHECKING:
     from fastapi import FastAPI
@@ -22,7 +23,7 @@ __all__ = ["create_app", "run"]
 
 
 def create_app(
-    db: str | os.PathLike[str] = "sqlite:///rehabarm.db",
+    db: str | os.PathLike[str] = DEFAULT_URL,
     *,
     device: str = "sim",
     protocols: str | os.PathLike[str] | None = None,
@@ -59,7 +60,7 @@ def create_app(
 def run(
     host: str = "127.0.0.1",
     port: int = 8000,
-    db: str | os.PathLike[str] = "sqlite:///rehabarm.db",
+    db: str | os.PathLike[str] = DEFAULT_URL,
     *,
     device: str = "sim",
     protocols: str | os.PathLike[str] | None = None,
