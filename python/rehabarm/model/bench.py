@@ -24,6 +24,7 @@ from pydantic import Field, model_validator
 
 from rehabarm.config import Bounds, ConfigModel, FieldCheckError, Range, range_within, within
 from rehabarm.errors import ConfigError
+from rehabarm.model.display import DisplayCalibration
 from rehabarm.model.subject import Side, Subject, check_side
 
 __all__ = ["BenchLimits", "HandleTravel", "Setup", "Travel"]
@@ -197,6 +198,10 @@ class Setup(ConfigModel):
     travel: Travel = Field(default_factory=Travel, description="each handle's travel")
     limits: BenchLimits = Field(
         default_factory=BenchLimits, description="the robot's safety limits (docs/safety.md)"
+    )
+    display: DisplayCalibration = Field(
+        default_factory=DisplayCalibration,
+        description="how the subject's screen draws the bench (rehabarm.model.display)",
     )
 
     @model_validator(mode="after")
