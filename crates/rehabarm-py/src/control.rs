@@ -18,7 +18,7 @@ use rehabarm_core::{
 use rtrb::{Consumer, Producer};
 
 use crate::args::{loop_mode, BenchArg, ControllerArg, DeviceArg, RunArg, TaskArg};
-use crate::convert::{columns, fault_dict, report_dict};
+use crate::convert::{fault_dict, report_dict, Columns};
 use crate::sim::Bench;
 use crate::{core_error, raise};
 
@@ -211,7 +211,7 @@ impl ControlLoop {
         if !locked {
             return Err(loop_error(py, "telemetry lock poisoned"));
         }
-        columns(py, &rows)
+        py.detach(|| Columns::gather(&rows)).into_dict(py)
     }
 
     /// Real time or free mode: the telemetry that has arrived (at most `max_samples`).
@@ -229,7 +229,7 @@ impl ControlLoop {
             Some(rows)
         });
         let rows = rows.ok_or_else(|| loop_error(py, "telemetry lock poisoned"))?;
-        columns(py, &rows)
+        py.detach(|| Columns::gather(&rows)).into_dict(py)
     }
 
     /// The faults raised since the last call: dicts with time_s, cause and its values.

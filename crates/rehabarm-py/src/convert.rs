@@ -1,7 +1,6 @@
 //! The conversions of the loop's values to Python's: its telemetry to columns, its faults and
 //! its report to dicts.
 
-use numpy::ndarray::Array1;
 use numpy::IntoPyArray;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -12,38 +11,67 @@ const SIDES: [&str; 2] = ["left", "right"];
 /// How one column is read from a tick's telemetry.
 type Column<'a> = dyn Fn(&TickSample) -> f64 + 'a;
 
-pub(crate) fn columns<'py>(py: Python<'py>, rows: &[TickSample]) -> PyResult<Bound<'py, PyDict>> {
-    let out = PyDict::new(py);
-    let f = |g: &dyn Fn(&TickSample) -> f64| Array1::from_iter(rows.iter().map(g));
-    out.set_item("t_s", f(&|r| r.time_s).into_pyarray(py))?;
-    let state = Array1::from_iter(rows.iter().map(|r| r.state as u8));
-    out.set_item("state", state.into_pyarray(py))?;
-    out.set_item("output_scale", f(&|r| r.output_scale).into_pyarray(py))?;
-    for (h, side) in SIDES.iter().enumerate() {
-        let handle = |r: &TickSample| r.sample.handles[h];
-        let named: [(&str, &Column<'_>); 14] = [
-            ("x_m", &|r| handle(r).position_m[0]),
-            ("y_m", &|r| handle(r).position_m[1]),
-            ("vx_m_s", &|r| handle(r).velocity_m_s[0]),
-            ("vy_m_s", &|r| handle(r).velocity_m_s[1]),
-            ("fx_human_n", &|r| handle(r).force_n[0]),
-            ("fy_human_n", &|r| handle(r).force_n[1]),
-            ("fx_rep_n", &|r| r.force_rep_n[h][0]),
-            ("fy_rep_n", &|r| r.force_rep_n[h][1]),
-            ("fx_coupling_n", &|r| r.force_coupling_n[h][0]),
-            ("fy_coupling_n", &|r| r.force_coupling_n[h][1]),
-            ("vx_cmd_m_s", &|r| r.command_m_s[h][0]),
-            ("vy_cmd_m_s", &|r| r.command_m_s[h][1]),
-            ("k", &|r| r.k[h]),
-            ("eta_per_m2", &|r| r.eta[h]),
+/// One column's values.
+enum Values {
+    Float(Vec<f64>),
+    State(Vec<u8>),
+    Flag(Vec<bool>),
+}
+
+/// The telemetry of some ticks as named columns, in order, gathered without the GIL
+/// (`Columns::gather`) and handed to Python by moving each into an array
+/// (`Columns::into_dict`), so that a long advance or drain holds the GIL only to wrap them.
+pub(crate) struct Columns(Vec<(String, Values)>);
+
+impl Columns {
+    pub(crate) fn gather(rows: &[TickSample]) -> Self {
+        let f = |g: &Column<'_>| Values::Float(rows.iter().map(g).collect());
+        let mut out = vec![
+            ("t_s".to_string(), f(&|r| r.time_s)),
+            (
+                "state".to_string(),
+                Values::State(rows.iter().map(|r| r.state as u8).collect()),
+            ),
+            ("output_scale".to_string(), f(&|r| r.output_scale)),
         ];
-        for (name, get) in named {
-            out.set_item(format!("{side}_{name}"), f(get).into_pyarray(py))?;
+        for (h, side) in SIDES.iter().enumerate() {
+            let handle = |r: &TickSample| r.sample.handles[h];
+            let named: [(&str, &Column<'_>); 14] = [
+                ("x_m", &|r| handle(r).position_m[0]),
+                ("y_m", &|r| handle(r).position_m[1]),
+                ("vx_m_s", &|r| handle(r).velocity_m_s[0]),
+                ("vy_m_s", &|r| handle(r).velocity_m_s[1]),
+                ("fx_human_n", &|r| handle(r).force_n[0]),
+                ("fy_human_n", &|r| handle(r).force_n[1]),
+                ("fx_rep_n", &|r| r.force_rep_n[h][0]),
+                ("fy_rep_n", &|r| r.force_rep_n[h][1]),
+                ("fx_coupling_n", &|r| r.force_coupling_n[h][0]),
+                ("fy_coupling_n", &|r| r.force_coupling_n[h][1]),
+                ("vx_cmd_m_s", &|r| r.command_m_s[h][0]),
+                ("vy_cmd_m_s", &|r| r.command_m_s[h][1]),
+                ("k", &|r| r.k[h]),
+                ("eta_per_m2", &|r| r.eta[h]),
+            ];
+            for (name, get) in named {
+                out.push((format!("{side}_{name}"), f(get)));
+            }
+            let inside = Values::Flag(rows.iter().map(|r| r.inside[h]).collect());
+            out.push((format!("{side}_inside"), inside));
         }
-        let inside = Array1::from_iter(rows.iter().map(|r| r.inside[h]));
-        out.set_item(format!("{side}_inside"), inside.into_pyarray(py))?;
+        Columns(out)
     }
-    Ok(out)
+
+    pub(crate) fn into_dict(self, py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+        let out = PyDict::new(py);
+        for (name, values) in self.0 {
+            match values {
+                Values::Float(v) => out.set_item(name, v.into_pyarray(py))?,
+                Values::State(v) => out.set_item(name, v.into_pyarray(py))?,
+                Values::Flag(v) => out.set_item(name, v.into_pyarray(py))?,
+            }
+        }
+        Ok(out)
+    }
 }
 
 /// A fault as Python sees it: {"time_s", "cause", and the cause's values}.
