@@ -400,8 +400,9 @@ def test_pause_resume_estop_reset_stop_of_a_running_session(tmp_path: Path) -> N
 
 
 def resume_when_released(c) -> None:  # type: ignore[no-untyped-def]
-    """Resume; the supervisor refuses while a hand pushes (the small-force check)."""
-    until = time.monotonic() + 5.0
+    """Resume; the supervisor refuses while a hand pushes (the small-force check). A virtual
+    subject paused mid-reach may push on towards its target for a while."""
+    until = time.monotonic() + 10.0
     while True:
         r = c.post("/api/sessions/current/resume", headers=CSRF)
         if r.status_code == 200 or time.monotonic() > until:
