@@ -22,9 +22,9 @@ from rehabarm import Setup, Subject, build_workspaces
 from rehabarm.control.devices import SimDevice, VirtualSubject
 from rehabarm.errors import InputError, SessionError
 from rehabarm.field.repulsive import RepulsiveField
-from rehabarm.session.protocol import ProtocolSource, read_protocol
 from rehabarm.session.runner import RunOptions, SessionRunner
 from rehabarm.store import open_store
+from sessionkit import write_protocol
 
 EXE = str(Path(sys.executable).with_name("rehabarm"))
 SIDES = ("left", "right")
@@ -62,12 +62,6 @@ def as_json(rounds: list) -> str:
     """Rounds as JSON text: exact, NaN equal to NaN, numpy floats as floats, keys sorted (jsonb
     keeps its own order)."""
     return json.dumps([r.to_dict() for r in rounds], sort_keys=True)
-
-
-def write_protocol(tmp_path: Path, text: str, name: str = "protocol.toml") -> ProtocolSource:
-    path = tmp_path / name
-    path.write_text(text, encoding="utf-8")
-    return read_protocol(path)
 
 
 @pytest.fixture(scope="module")

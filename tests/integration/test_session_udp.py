@@ -20,18 +20,12 @@ import pytest
 from emulator import start_emulator
 from rehabarm import Setup, Subject, build_workspaces
 from rehabarm.control.devices import UdpDevice
-from rehabarm.session.protocol import ProtocolSource, read_protocol
 from rehabarm.session.runner import RunOptions, SessionRunner
 from rehabarm.store import open_store
+from sessionkit import write_protocol
 
 EXE = str(Path(sys.executable).with_name("rehabarm"))
 SIDES = ("left", "right")
-
-
-def write_protocol(tmp_path: Path, text: str, name: str = "protocol.toml") -> ProtocolSource:
-    path = tmp_path / name
-    path.write_text(text, encoding="utf-8")
-    return read_protocol(path)
 
 
 @pytest.fixture(scope="module")
