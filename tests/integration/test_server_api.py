@@ -361,6 +361,10 @@ def test_pause_resume_estop_reset_stop_of_a_running_session(tmp_path: Path) -> N
         r = c.post("/api/sessions/current/reset", headers=CSRF)
         assert r.status_code == 409  # nothing to reset
         assert "reset refused in state running: no fault to reset" in r.json()["detail"]
+        # pause a round's end, its reach done: a virtual subject paused mid-reach pushes on
+        # towards its target for as long as the robot holds it, and a resume waits for it
+        wait_until(c, lambda n: (n["round"] or 0) >= 1)
+        time.sleep(2.8)  # of the round's 3.5 s (a 2 s reach, 3 s allowed, 0.5 s rest)
         assert _command(c, "pause") == {"ok": True, "state": "paused"}
         wait_until(c, lambda n: n["state"] == "paused")
         resume_when_released(c)
@@ -400,9 +404,8 @@ def test_pause_resume_estop_reset_stop_of_a_running_session(tmp_path: Path) -> N
 
 
 def resume_when_released(c) -> None:  # type: ignore[no-untyped-def]
-    """Resume; the supervisor refuses while a hand pushes (the small-force check). A virtual
-    subject paused mid-reach may push on towards its target for a while."""
-    until = time.monotonic() + 10.0
+    """Resume; the supervisor refuses while a hand pushes (the small-force check)."""
+    until = time.monotonic() + 5.0
     while True:
         r = c.post("/api/sessions/current/resume", headers=CSRF)
         if r.status_code == 200 or time.monotonic() > until:
