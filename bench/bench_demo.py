@@ -23,13 +23,12 @@ import time
 from pathlib import Path
 
 import benchlib
-from rehabarm import Setup, Subject, _core, build_workspaces
+from rehabarm import Setup, Subject, build_workspaces
 from rehabarm.apps.demo import DEMO_HEIGHTS_MM
-from rehabarm.control.core_args import core_bench, core_controller, task_starts
 from rehabarm.control.devices import SimDevice
-from rehabarm.control.settings import LoopSettings
 from rehabarm.session.plan import plan_rounds
 from rehabarm.session.protocol import read_protocol
+from rehabarm.session.simulate import simulate_planned
 
 
 def simulation_alone(height_mm: float) -> tuple[float, float]:
@@ -42,17 +41,8 @@ def simulation_alone(height_mm: float) -> tuple[float, float]:
         rounds = plan_rounds(protocol, spaces)
         if name == "experiment2":  # the pre-training's rounds: as many again, same lengths
             rounds = rounds * (1 + protocol.difficulty.pretrain_rounds // len(rounds))
-        bench = core_bench(
-            spaces, setup, setup.limits.wall_margin_mm,
-            task_starts(rounds[0].tasks, setup.plane_z_m),
-        )  # fmt: skip
-        controller = core_controller(
-            [0.05, 0.05], [400.0, 400.0], setup.limits,
-            protocol.field, protocol.coupling, LoopSettings(),
-        )  # fmt: skip
-        device = SimDevice()
-        plan = [(*r.tasks, r.duration_s) for r in rounds]
-        out = _core.simulate(bench, controller, device.subject, device.lag_s, plan)
+        out = simulate_planned(rounds, spaces, setup, protocol, (0.05, 0.05), (400.0, 400.0),
+                               SimDevice())  # fmt: skip
         wall += out["sim_wall_s"]
         simulated += out["simulated_s"]
     return wall, simulated

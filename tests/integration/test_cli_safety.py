@@ -129,6 +129,7 @@ def test_the_impaired_side_comes_from_the_subject(tmp_path: Path) -> None:
         (("--duration-s", "-1"), "duration_s = -1: expected a finite time >= 0"),
         (("--duration-s", "nan"), "duration_s = NaN: expected a finite time >= 0"),
         (("--rate-hz", "0"), "rate_hz = 0: expected 0 < rate_hz <= 100000"),
+        (("--loss", "2"), "loss = 2: expected a fraction in [0, 1]"),
         (("--estop", "1", "-1"), "estop = -1: expected a start >= 0 and a length > 0"),
         (("--clock-fault", "jump"), 'clock fault "jump": expected none, freeze, back or ahead'),
         (("--clock-fault", "back"), "clock step_s = 0: expected a finite step > 0"),

@@ -22,7 +22,7 @@ The hard wall of the supervisor is the workspace boundary grown by the bench's
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -38,10 +38,10 @@ from rehabarm.errors import InputError
 from rehabarm.model.bench import Setup
 from rehabarm.model.subject import SIDES, Subject
 from rehabarm.model.workspace import Workspace, build_workspaces
-from rehabarm.session.plan import plan_rounds
+from rehabarm.session.plan import PlannedRound, plan_rounds
 from rehabarm.session.protocol import Phase, Protocol
 
-__all__ = ["CSV_COLUMNS", "SimResult", "simulate"]
+__all__ = ["CSV_COLUMNS", "SimResult", "simulate", "simulate_planned"]
 
 #: The columns of ``rehabarm simulate``'s CSV, in order.
 CSV_COLUMNS = (
@@ -93,6 +93,30 @@ class SimResult:
             np.asarray(self.force_human_n, dtype=np.float64),
             np.asarray(self.force_rep_n, dtype=np.float64),
         )
+
+
+def simulate_planned(
+    planned: Sequence[PlannedRound],
+    workspaces: Mapping[str, Workspace],
+    setup: Setup,
+    protocol: Protocol,
+    k: Sequence[float],
+    eta: Sequence[float],
+    device: SimDevice,
+) -> dict[str, Any]:
+    """Play `planned` rounds on the simulated robot at fixed k and eta (left, right), the
+    handles starting at the first round's tasks, in `protocol`'s field and coupling: the core's
+    columns (``_core.simulate``)."""
+    bench = core_bench(
+        workspaces, setup, setup.limits.wall_margin_mm,
+        task_starts(planned[0].tasks, setup.plane_z_m),
+    )  # fmt: skip
+    controller = core_controller(
+        k, eta, setup.limits, protocol.field, protocol.coupling, LoopSettings()
+    )
+    rounds = [(*r.tasks, r.duration_s) for r in planned]
+    out: dict[str, Any] = _core.simulate(bench, controller, device.subject, device.lag_s, rounds)
+    return out
 
 
 def simulate(
@@ -156,17 +180,8 @@ def simulate(
         if workspaces is not None
         else build_workspaces(subject, setup, samples=samples, seed=seed)
     )
-    planned = plan_rounds(protocol, spaces)
-    bench = core_bench(
-        spaces, setup, setup.limits.wall_margin_mm,
-        task_starts(planned[0].tasks, setup.plane_z_m),
-    )  # fmt: skip
-    controller = core_controller(
-        [k, k], [eta, eta], setup.limits, protocol.field, protocol.coupling, LoopSettings()
-    )
-    device = SimDevice(virtual)
-    plan = [(*r.tasks, r.duration_s) for r in planned]
-    out: dict[str, Any] = _core.simulate(bench, controller, device.subject, device.lag_s, plan)
+    out = simulate_planned(plan_rounds(protocol, spaces), spaces, setup, protocol, (k, k),
+                           (eta, eta), SimDevice(virtual))  # fmt: skip
     return SimResult(
         round=np.asarray(out["round"]),
         t_s=np.asarray(out["t_s"]),

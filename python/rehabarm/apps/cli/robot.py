@@ -140,8 +140,6 @@ def emulate_command(
 
     if not 0 < port < 65536:
         raise InputError(f"--port {port}: expected 1..65535")
-    if not 0.0 <= loss <= 1.0:
-        raise InputError(f"--loss {loss:g}: expected a fraction in [0, 1]")
     settings = EmulatorSettings(
         rate_hz=rate_hz, loss=loss, seed=seed, duration_s=duration_s,
         peer_timeout_s=peer_timeout_s, clock_offset_s=clock_offset_s,
