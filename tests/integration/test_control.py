@@ -165,6 +165,33 @@ def test_set_levels_ramps_k_in_the_telemetry(spaces: dict) -> None:
             loop.set_levels("middle", 0.02, 400.0)
 
 
+def test_the_latest_tick_is_the_newest_row_and_drains_nothing(spaces: dict) -> None:
+    with ControlLoop(spaces, Setup(), k=0.08, mode="stepped") as loop:
+        assert loop.latest() is None, "no tick yet"
+        started(loop)
+        rows = loop.advance(250)
+        latest = loop.latest()
+        assert latest is not None
+        assert set(rows) <= set(latest), "every column of the telemetry"
+        for key, column in rows.items():
+            assert latest[key] == column[-1], key
+        assert isinstance(latest["left_inside"], bool) and isinstance(latest["state"], int)
+        assert latest["tick"] == round(latest["t_s"] / DT)
+        assert len(loop.advance(5)["t_s"]) == 5, "reading the latest took no sample"
+    with ControlLoop(spaces, Setup(), k=0.08, mode="realtime", realtime_priority=False) as loop:
+        deadline = time.monotonic() + 5.0
+        while loop.latest() is None and time.monotonic() < deadline:
+            time.sleep(0.001)
+        time.sleep(0.05)
+        ages = []
+        for _ in range(50):  # never drained: the latest tick is still at most a few ms old
+            row = loop.latest()
+            assert row is not None
+            ages.append(time.monotonic() - row["tick_monotonic_s"])
+            time.sleep(0.002)
+        assert 0.0 <= min(ages) and np.median(ages) < 0.005, ages
+
+
 def test_a_long_advance_releases_the_gil(spaces: dict) -> None:
     gaps = {"max_s": 0.0, "n": 0}
     stop = threading.Event()

@@ -36,7 +36,8 @@ pub use geometry::{Boundary, Obstacle, Point2, Polygon};
 pub use limits::SafetyLimits;
 pub use ramp::Ramp;
 pub use runtime::{
-    spawn, Answer, LoopCommand, LoopConfig, LoopHandle, LoopReply, LoopReport, Mode, PeriodStats,
+    spawn, Answer, Latest, LatestOutput, LoopCommand, LoopConfig, LoopHandle, LoopReply,
+    LoopReport, Mode, PeriodStats,
 };
 pub use safety::{SafetyState, Supervisor, Verdict};
 pub use udp::{LinkStats, UdpDevice};

@@ -334,3 +334,45 @@ fn real_time_for_300_ms_keeps_the_period_and_records_the_lateness() {
         report.realtime
     );
 }
+
+#[test]
+fn the_latest_tick_is_read_without_draining_the_telemetry() {
+    let config = LoopConfig {
+        mode: Mode::Stepped,
+        ..LoopConfig::default()
+    };
+    let mut handle = spawn(controller(), TestRobot::new(), config).unwrap();
+    assert_eq!(*handle.latest.read(), None, "no tick yet");
+    handle
+        .commands
+        .push(LoopCommand::Grant { ticks: 100 })
+        .unwrap();
+    handle.wake();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while handle.telemetry.slots() < 100 && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let before = monotonic_now_ns();
+    let latest = handle.latest.read().expect("a tick");
+    assert_eq!(latest.tick, 99);
+    assert!((latest.sample.time_s - 0.099).abs() < 1e-12);
+    // the ring still holds every tick, the last of them the slot's
+    assert_eq!(handle.telemetry.slots(), 100);
+    let mut last = None;
+    while let Ok(s) = handle.telemetry.pop() {
+        last = Some(s);
+    }
+    assert_eq!(last, Some(latest.sample));
+    // began on the monotonic clock, before now and not long before
+    assert!(latest.monotonic_ns <= before);
+    assert!(before - latest.monotonic_ns < 10_000_000_000);
+    handle.commands.push(LoopCommand::Shutdown).unwrap();
+    handle.wake();
+    handle.join().unwrap();
+}
+
+/// CLOCK_MONOTONIC [ns], as the loop reads it.
+fn monotonic_now_ns() -> i64 {
+    let t = nix::time::clock_gettime(nix::time::ClockId::CLOCK_MONOTONIC).unwrap();
+    t.tv_sec() * 1_000_000_000 + t.tv_nsec()
+}

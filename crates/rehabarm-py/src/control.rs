@@ -12,13 +12,13 @@ use std::time::{Duration, Instant};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use rehabarm_core::{
-    spawn, Answer, CoreError, FaultEvent, LoopCommand, LoopConfig, LoopReply, LoopReport, Mode,
-    TickSample, UdpDevice,
+    spawn, Answer, CoreError, FaultEvent, Latest, LatestOutput, LoopCommand, LoopConfig, LoopReply,
+    LoopReport, Mode, TickSample, UdpDevice,
 };
 use rtrb::{Consumer, Producer};
 
 use crate::args::{loop_mode, BenchArg, ControllerArg, DeviceArg, RunArg, TaskArg};
-use crate::convert::{fault_dict, report_dict, Columns};
+use crate::convert::{fault_dict, latest_dict, report_dict, Columns};
 use crate::sim::Bench;
 use crate::{core_error, raise};
 
@@ -39,6 +39,7 @@ struct TelemetrySide {
 pub struct ControlLoop {
     command: Mutex<CommandSide>,
     telemetry: Mutex<TelemetrySide>,
+    latest: Mutex<LatestOutput<Option<Latest>>>,
     join: Mutex<Option<JoinHandle<LoopReport>>>,
     thread: std::thread::Thread,
     mode: Mode,
@@ -111,6 +112,7 @@ impl ControlLoop {
                 telemetry: handle.telemetry,
                 faults: handle.faults,
             }),
+            latest: Mutex::new(handle.latest),
             join: Mutex::new(Some(handle.join)),
             thread,
             mode,
@@ -230,6 +232,17 @@ impl ControlLoop {
         });
         let rows = rows.ok_or_else(|| loop_error(py, "telemetry lock poisoned"))?;
         py.detach(|| Columns::gather(&rows)).into_dict(py)
+    }
+
+    /// The newest tick as one row (None before the first), read without draining the
+    /// telemetry: the columns of `drain` as numbers, `tick_monotonic_s` (when the tick began,
+    /// on time.monotonic's clock) and `tick`. Wait-free for the loop.
+    fn latest<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let newest = py.detach(|| self.latest.lock().ok().map(|mut out| *out.read()));
+        match newest.ok_or_else(|| loop_error(py, "latest lock poisoned"))? {
+            Some(latest) => Ok(Some(latest_dict(py, &latest)?)),
+            None => Ok(None),
+        }
     }
 
     /// The faults raised since the last call: dicts with time_s, cause and its values.

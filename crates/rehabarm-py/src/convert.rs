@@ -4,12 +4,74 @@
 use numpy::IntoPyArray;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use rehabarm_core::{FaultCause, FaultEvent, LoopReport, PeriodStats, TickSample};
+use rehabarm_core::{FaultCause, FaultEvent, Latest, LoopReport, PeriodStats, TickSample};
 
 const SIDES: [&str; 2] = ["left", "right"];
 
 /// How one column is read from a tick's telemetry.
-type Column<'a> = dyn Fn(&TickSample) -> f64 + 'a;
+type Column = Box<dyn Fn(&TickSample) -> f64>;
+
+/// What a column holds.
+#[derive(Clone, Copy)]
+enum Kind {
+    Float,
+    State,
+    Flag,
+}
+
+/// The telemetry's columns in order (rehabarm.records.SAMPLE_SCHEMA without round): name,
+/// kind, and how each is read from a tick. The one list both conversions below read.
+fn columns() -> Vec<(String, Kind, Column)> {
+    let mut out: Vec<(String, Kind, Column)> = vec![
+        ("t_s".into(), Kind::Float, Box::new(|r| r.time_s)),
+        (
+            "state".into(),
+            Kind::State,
+            Box::new(|r| r.state as u8 as f64),
+        ),
+        (
+            "output_scale".into(),
+            Kind::Float,
+            Box::new(|r| r.output_scale),
+        ),
+    ];
+    for (h, side) in SIDES.iter().enumerate() {
+        let named: [(&str, Column); 14] = [
+            ("x_m", Box::new(move |r| r.sample.handles[h].position_m[0])),
+            ("y_m", Box::new(move |r| r.sample.handles[h].position_m[1])),
+            (
+                "vx_m_s",
+                Box::new(move |r| r.sample.handles[h].velocity_m_s[0]),
+            ),
+            (
+                "vy_m_s",
+                Box::new(move |r| r.sample.handles[h].velocity_m_s[1]),
+            ),
+            (
+                "fx_human_n",
+                Box::new(move |r| r.sample.handles[h].force_n[0]),
+            ),
+            (
+                "fy_human_n",
+                Box::new(move |r| r.sample.handles[h].force_n[1]),
+            ),
+            ("fx_rep_n", Box::new(move |r| r.force_rep_n[h][0])),
+            ("fy_rep_n", Box::new(move |r| r.force_rep_n[h][1])),
+            ("fx_coupling_n", Box::new(move |r| r.force_coupling_n[h][0])),
+            ("fy_coupling_n", Box::new(move |r| r.force_coupling_n[h][1])),
+            ("vx_cmd_m_s", Box::new(move |r| r.command_m_s[h][0])),
+            ("vy_cmd_m_s", Box::new(move |r| r.command_m_s[h][1])),
+            ("k", Box::new(move |r| r.k[h])),
+            ("eta_per_m2", Box::new(move |r| r.eta[h])),
+        ];
+        for (name, get) in named {
+            out.push((format!("{side}_{name}"), Kind::Float, get));
+        }
+        let inside: Column = Box::new(move |r| f64::from(u8::from(r.inside[h])));
+        out.push((format!("{side}_inside"), Kind::Flag, inside));
+    }
+    out
+}
 
 /// One column's values.
 enum Values {
@@ -25,40 +87,15 @@ pub(crate) struct Columns(Vec<(String, Values)>);
 
 impl Columns {
     pub(crate) fn gather(rows: &[TickSample]) -> Self {
-        let f = |g: &Column<'_>| Values::Float(rows.iter().map(g).collect());
-        let mut out = vec![
-            ("t_s".to_string(), f(&|r| r.time_s)),
-            (
-                "state".to_string(),
-                Values::State(rows.iter().map(|r| r.state as u8).collect()),
-            ),
-            ("output_scale".to_string(), f(&|r| r.output_scale)),
-        ];
-        for (h, side) in SIDES.iter().enumerate() {
-            let handle = |r: &TickSample| r.sample.handles[h];
-            let named: [(&str, &Column<'_>); 14] = [
-                ("x_m", &|r| handle(r).position_m[0]),
-                ("y_m", &|r| handle(r).position_m[1]),
-                ("vx_m_s", &|r| handle(r).velocity_m_s[0]),
-                ("vy_m_s", &|r| handle(r).velocity_m_s[1]),
-                ("fx_human_n", &|r| handle(r).force_n[0]),
-                ("fy_human_n", &|r| handle(r).force_n[1]),
-                ("fx_rep_n", &|r| r.force_rep_n[h][0]),
-                ("fy_rep_n", &|r| r.force_rep_n[h][1]),
-                ("fx_coupling_n", &|r| r.force_coupling_n[h][0]),
-                ("fy_coupling_n", &|r| r.force_coupling_n[h][1]),
-                ("vx_cmd_m_s", &|r| r.command_m_s[h][0]),
-                ("vy_cmd_m_s", &|r| r.command_m_s[h][1]),
-                ("k", &|r| r.k[h]),
-                ("eta_per_m2", &|r| r.eta[h]),
-            ];
-            for (name, get) in named {
-                out.push((format!("{side}_{name}"), f(get)));
-            }
-            let inside = Values::Flag(rows.iter().map(|r| r.inside[h]).collect());
-            out.push((format!("{side}_inside"), inside));
-        }
-        Columns(out)
+        let gathered = columns().into_iter().map(|(name, kind, get)| {
+            let values = match kind {
+                Kind::Float => Values::Float(rows.iter().map(&get).collect()),
+                Kind::State => Values::State(rows.iter().map(|r| r.state as u8).collect()),
+                Kind::Flag => Values::Flag(rows.iter().map(|r| get(r) != 0.0).collect()),
+            };
+            (name, values)
+        });
+        Columns(gathered.collect())
     }
 
     pub(crate) fn into_dict(self, py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
@@ -72,6 +109,23 @@ impl Columns {
         }
         Ok(out)
     }
+}
+
+/// The newest tick as one row: the telemetry's columns as Python numbers, and
+/// ``tick_monotonic_s`` (when it began, on time.monotonic's clock) and ``tick`` (its number).
+pub(crate) fn latest_dict<'py>(py: Python<'py>, latest: &Latest) -> PyResult<Bound<'py, PyDict>> {
+    let out = PyDict::new(py);
+    let r = &latest.sample;
+    for (name, kind, get) in columns() {
+        match kind {
+            Kind::Float => out.set_item(name, get(r))?,
+            Kind::State => out.set_item(name, r.state as u8)?,
+            Kind::Flag => out.set_item(name, get(r) != 0.0)?,
+        }
+    }
+    out.set_item("tick_monotonic_s", latest.monotonic_ns as f64 * 1e-9)?;
+    out.set_item("tick", latest.tick)?;
+    Ok(out)
 }
 
 /// A fault as Python sees it: {"time_s", "cause", and the cause's values}.

@@ -234,6 +234,14 @@ class ControlLoop:
         """The telemetry that has arrived since the last call (real time, free)."""
         return self._loop.drain()
 
+    def latest(self) -> dict[str, Any] | None:
+        """The newest tick as one row of numbers (None before the first), read without
+        draining the telemetry and at no cost to the loop: what a display shows. Beside the
+        telemetry's columns, ``tick_monotonic_s`` is when the tick began on
+        :func:`time.monotonic`'s clock and ``tick`` its number."""
+        row = self._loop.latest()
+        return None if row is None else dict(row)
+
     def faults(self) -> list[dict[str, Any]]:
         """The faults raised since the last call (time_s, cause, side and values)."""
         return list(self._loop.faults())

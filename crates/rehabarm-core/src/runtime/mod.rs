@@ -17,14 +17,19 @@
 //!
 //! The session layer talks to it through single-producer single-consumer rings (`rtrb`):
 //! commands in, telemetry out, faults out, and one answer per answered command
-//! ([`LoopCommand::answered`]) out. The tick itself never allocates, blocks or panics; in real
-//! time a full telemetry ring drops samples and counts them. When the loop ends it writes the
-//! safe command (hold) to the device.
+//! ([`LoopCommand::answered`]) out. Beside the telemetry ring, every tick is also written to a
+//! latest-value slot (a triple buffer: wait-free on both sides) with the monotonic time it
+//! began ([`Latest`]): a reader that wants the newest state and no backlog (the subject's
+//! display) reads it at its own rate without draining the ring or waiting for whoever does.
+//! The tick itself never allocates, blocks or panics; in real time a full telemetry ring drops
+//! samples and counts them. When the loop ends it writes the safe command (hold) to the device.
 
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use rtrb::{Consumer, Producer, RingBuffer};
+use triple_buffer::triple_buffer;
+pub use triple_buffer::Output as LatestOutput;
 
 use crate::controller::{Controller, TickSample};
 use crate::device::{Device, DeviceCommand};
@@ -181,6 +186,17 @@ pub struct LoopReport {
     pub refused: Option<CoreError>,
 }
 
+/// The newest tick, as the latest-value slot holds it.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Latest {
+    /// The tick's telemetry.
+    pub sample: TickSample,
+    /// When the tick began, on the monotonic clock (`CLOCK_MONOTONIC` on Unix) [ns].
+    pub monotonic_ns: i64,
+    /// Ticks run before this one.
+    pub tick: u64,
+}
+
 /// The session layer's end of a running loop.
 pub struct LoopHandle {
     /// Commands to the loop.
@@ -191,6 +207,8 @@ pub struct LoopHandle {
     pub faults: Consumer<FaultEvent>,
     /// One answer per answered command, in order.
     pub replies: Consumer<LoopReply>,
+    /// The newest tick (None before the first), whoever drains the telemetry.
+    pub latest: LatestOutput<Option<Latest>>,
     /// The loop thread; its result is the report.
     pub join: JoinHandle<LoopReport>,
 }
@@ -343,6 +361,7 @@ pub fn spawn<D: Device + Send + 'static>(
     let (outbox, telemetry) = RingBuffer::<TickSample>::new(config.telemetry_capacity.max(16));
     let (fault_out, faults) = RingBuffer::<FaultEvent>::new(256);
     let (reply_out, replies) = RingBuffer::<LoopReply>::new(1024);
+    let (mut latest_in, latest) = triple_buffer(&None);
     let mut rings = Rings {
         inbox,
         outbox,
@@ -399,6 +418,11 @@ pub fn spawn<D: Device + Send + 'static>(
                 }
                 let began = Instant::now();
                 let (sample, fault) = controller.tick(&mut device, now_s);
+                latest_in.write(Some(Latest {
+                    sample,
+                    monotonic_ns: began_ns,
+                    tick: ticks,
+                }));
                 if stepped {
                     let mut pending = sample;
                     while let Err(rtrb::PushError::Full(back)) = rings.outbox.push(pending) {
@@ -469,6 +493,7 @@ pub fn spawn<D: Device + Send + 'static>(
         telemetry,
         faults,
         replies,
+        latest,
         join,
     })
 }
