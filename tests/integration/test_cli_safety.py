@@ -18,6 +18,8 @@ from rehabarm.store import open_store
 EXE = str(Path(sys.executable).with_name("rehabarm"))
 REACH = """\
 name = "r"
+[display]
+required = false  # the emulated robot has no subject to see one
 [field]
 d0_mm = 50.0
 [[phases]]
@@ -148,6 +150,25 @@ def test_emulator_settings_out_of_range_are_one_line_errors(
 
 
 @pytest.mark.slow
+def test_a_robot_session_without_the_display_its_protocol_requires_is_refused(
+    tmp_path: Path,
+) -> None:
+    (tmp_path / "bench.toml").write_text(BENCH, encoding="utf-8")
+    proc, port, _ = start_emulator(60)
+    try:
+        done = session(
+            tmp_path, REACH.replace("required = false", "required = true"),
+            "--setup", "bench.toml", "--device", f"udp://127.0.0.1:{port}",
+        )  # fmt: skip
+        in_silico = session(tmp_path, REACH.replace("required = false", "required = true"))
+    finally:
+        stop_emulator(proc)
+    assert done.returncode == 2, done.stderr
+    assert "needs the subject's display on a robot (display.required)" in done.stderr
+    assert "Traceback" not in done.stderr
+    assert in_silico.returncode == 0, in_silico.stderr  # in silico a session may run without one
+
+
 def test_a_pressed_estop_ends_a_robot_session_before_anything_moves(tmp_path: Path) -> None:
     (tmp_path / "bench.toml").write_text(BENCH, encoding="utf-8")
     proc, port, _ = start_emulator(60, "--estop", "0", "60")

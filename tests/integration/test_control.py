@@ -175,7 +175,8 @@ def test_the_latest_tick_is_the_newest_row_and_drains_nothing(spaces: dict) -> N
         assert set(rows) <= set(latest), "every column of the telemetry"
         for key, column in rows.items():
             assert latest[key] == column[-1], key
-        assert isinstance(latest["left_inside"], bool) and isinstance(latest["state"], int)
+        assert isinstance(latest["left_inside"], bool)
+        assert isinstance(latest["state"], int)
         assert latest["tick"] == round(latest["t_s"] / DT)
         assert len(loop.advance(5)["t_s"]) == 5, "reading the latest took no sample"
     with ControlLoop(spaces, Setup(), k=0.08, mode="realtime", realtime_priority=False) as loop:
@@ -189,7 +190,8 @@ def test_the_latest_tick_is_the_newest_row_and_drains_nothing(spaces: dict) -> N
             assert row is not None
             ages.append(time.monotonic() - row["tick_monotonic_s"])
             time.sleep(0.002)
-        assert 0.0 <= min(ages) and np.median(ages) < 0.005, ages
+        assert min(ages) >= 0.0, ages
+        assert np.median(ages) < 0.005, ages
 
 
 def test_a_long_advance_releases_the_gil(spaces: dict) -> None:

@@ -43,7 +43,13 @@ def reaches(rounds: int, duration_s: float = 1.0, **recovery: Any) -> Protocol:
     phase = {"name": "reach", "rounds": rounds, "task": "reach", "k": 0.08,
              "duration_s": duration_s, "time_allowed": 1.0, "rest_s": duration_s}  # fmt: skip
     return Protocol.from_mapping(
-        {"name": "recovery", "field": {"d0_mm": 50.0}, "recovery": recovery, "phases": [phase]}
+        {
+            "name": "recovery",
+            "field": {"d0_mm": 50.0},
+            "recovery": recovery,
+            "phases": [phase],
+            "display": {"required": False},
+        }  # the emulated robot has no subject to see one
     )
 
 

@@ -40,6 +40,8 @@ def spaces(subject: Subject) -> dict:
 
 UDP = """\
 name = "udp"
+[display]
+required = false  # the emulated robot has no subject to see one
 [field]
 d0_mm = 50.0    # the emulator's handles rest 90 mm inside the boundary: out of the field's range
 [[phases]]

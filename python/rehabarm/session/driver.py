@@ -48,6 +48,8 @@ class LoopDriver:
             timings.timed if timings is not None else lambda _: nullcontext()
         )
         self.now_s = 0.0  #: the loop's clock at the latest sample
+        #: called after each real-time drain (the runner watches the subject's display)
+        self.watch: Callable[[], None] | None = None
 
     def run_ticks(
         self, ticks: int, sink: Callable[[Columns], None] | None = None
@@ -73,6 +75,8 @@ class LoopDriver:
                 loop.heartbeat()
                 part = loop.drain()
                 faults = loop.faults()
+            if self.watch is not None:
+                self.watch()
             if len(part["t_s"]) == 0:
                 continue
             got += len(part["t_s"])

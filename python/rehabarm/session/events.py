@@ -17,6 +17,7 @@ from rehabarm.session.plan import PlannedRound
 from rehabarm.session.records import EventRecord, RoundRecord
 
 __all__ = [
+    "Countdown",
     "EventRecorded",
     "Listener",
     "RoundFinished",
@@ -43,6 +44,14 @@ class RoundStarted:
     round: int
     of: int
     phase: str
+
+
+@dataclass(frozen=True)
+class Countdown:
+    """Planned round `round` starts in `seconds` (the subject's display counts down)."""
+
+    round: int
+    seconds: float
 
 
 @dataclass(frozen=True)
@@ -81,7 +90,13 @@ class SessionEnded:
 
 
 SessionEvent = (
-    SessionStarted | RoundStarted | SamplesArrived | RoundFinished | EventRecorded | SessionEnded
+    SessionStarted
+    | RoundStarted
+    | Countdown
+    | SamplesArrived
+    | RoundFinished
+    | EventRecorded
+    | SessionEnded
 )
 #: What a session tells as it runs.
 Listener = Callable[[SessionEvent], None]

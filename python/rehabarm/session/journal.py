@@ -10,6 +10,7 @@ from typing import Any
 
 import pyarrow as pa
 
+from rehabarm import __version__
 from rehabarm.session.driver import Columns, Faults, Timings
 from rehabarm.session.events import (
     EventRecorded,
@@ -23,7 +24,7 @@ from rehabarm.session.records import EventRecord, RoundRecord
 from rehabarm.session.recovery import Operator
 from rehabarm.session.rounds import samples_table
 
-__all__ = ["Journal"]
+__all__ = ["Journal", "open_session"]
 
 
 class Journal:
@@ -150,3 +151,26 @@ class Journal:
                 self.store.finish_session(self.session_id, result.status, result.reason)
             self._tell(SessionEnded(self.session_id, result.status, result.reason))
         result.samples = pa.concat_tables(self._kept) if self._kept else None
+
+
+def open_session(
+    store: Any,
+    name: str,
+    subject: Any,
+    subject_id: int | None,
+    setup: Any,
+    protocol: str,
+    protocol_text: str,
+    config: dict[str, Any],
+    seed: int,
+) -> int | None:
+    """The session started in `store` (None without one) for the subject (its row `subject_id`,
+    or one ensured under `name`), on the bench `setup`, with its resolved `config`."""
+    if store is None:
+        return None
+    if subject_id is None:
+        subject_id = store.ensure_subject(name, subject.model_dump(mode="json"))
+    setup_id = store.ensure_setup(setup.model_dump(mode="json"))
+    return int(store.start_session(
+        subject_id, setup_id, protocol, protocol_text, config, __version__, seed
+    ))  # fmt: skip

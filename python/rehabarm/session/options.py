@@ -10,6 +10,7 @@ import pyarrow as pa
 
 from rehabarm.control.devices import VirtualSubject
 from rehabarm.control.settings import LoopSettings
+from rehabarm.session.display import DisplayLink
 from rehabarm.session.records import EventRecord, RoundRecord
 
 __all__ = ["RunOptions", "SessionResult"]
@@ -41,6 +42,8 @@ class RunOptions:
     subject_name: str = ""  #: the pseudonym the store keeps (default from the height)
     subject_id: int | None = None  #: the store's row of the subject, if it has one already
     loop: LoopSettings = field(default_factory=LoopSettings)
+    #: the subject's display (:mod:`rehabarm.session.display`): watched while rounds run
+    display: DisplayLink | None = None
 
 
 @dataclass

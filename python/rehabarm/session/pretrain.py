@@ -24,7 +24,7 @@ from rehabarm.session.plan import PlannedRound
 from rehabarm.session.records import RoundRecord
 from rehabarm.session.rounds import reach_of, track
 
-__all__ = ["Groups", "pretrain", "stored_groups", "sweep_groups", "sweep_plan"]
+__all__ = ["Groups", "from_history", "pretrain", "stored_groups", "sweep_groups", "sweep_plan"]
 
 #: (level, side) -> [(k, [dP, dS, dD]), ...]
 Groups = dict[tuple[int, str], list[tuple[float, list[float]]]]
@@ -143,3 +143,19 @@ def pretrain(
         for (level, side), c in sorted(controllers.items())
         if c.start_ is not None
     }
+
+
+def from_history(
+    history: Sequence[RoundRecord],
+    wants: Mapping[int, DesiredIndicators],
+    levels: Sequence[PlannedRound],
+    k_range: tuple[float, float],
+    controllers: Mapping[tuple[int, str], DifficultyController],
+) -> dict[str, object]:
+    """Earlier rounds to the controllers of the difficulty levels (`levels`, planned) they
+    belong to (:func:`stored_groups`); the values of the ``Pretrained`` event."""
+    plans = {r.level or 0: r for r in reversed(levels)}
+    data = stored_groups(history, wants, k_range, plans)
+    groups = {f"{level}/{side}": len(v) for (level, side), v in sorted(data.items())}
+    start_k = pretrain(controllers, data)
+    return {"rounds": len(history), "source": "stored", "groups": groups, "start_k": start_k}

@@ -37,6 +37,7 @@ from rehabarm.errors import ConfigError, InputError
 from rehabarm.field.learning import EtaLearner, EtaSettings
 from rehabarm.model.bench import BenchLimits
 from rehabarm.model.subject import check_side
+from rehabarm.session.display import DisplaySettings
 from rehabarm.session.recovery import RecoverySettings
 
 __all__ = [
@@ -113,6 +114,9 @@ class Phase(ConfigModel):
         None,
         description="trace: the path this far inside the boundary (default 20; negative: "
         "outside it, as a subject aiming at the edge of its real reach)",
+    )
+    assessment: bool = Field(
+        False, description="an assessment phase: the display shows no knowledge of results"
     )
 
     @model_validator(mode="before")
@@ -264,6 +268,7 @@ class Protocol(ConfigModel):
     )
     recovery: RecoverySettings = Field(default_factory=RecoverySettings)
     coupling: CouplingSettings = Field(default_factory=CouplingSettings)
+    display: DisplaySettings = Field(default_factory=DisplaySettings)
     phases: list[Phase] = Field(min_length=1, description="the phases, run in order")
 
     @model_validator(mode="after")

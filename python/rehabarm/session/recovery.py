@@ -103,19 +103,25 @@ class Operator:
 
     def __init__(self, present: bool) -> None:
         self.present = present
-        self._events: list[tuple[str, float | None, str]] = []  #: (cause, time_s, source)
+        #: (cause, time_s, values): the values name the source, and the reason if given
+        self._events: list[tuple[str, float | None, dict[str, str]]] = []
+        #: why a resume must be refused now (the subject's display is gone), or None
+        self.resume_check: Callable[[], str | None] | None = None
         self._lock = threading.RLock()
         self._loop: ControlLoop | None = None
         self._estop = False  #: an e-stop asked while no loop existed
         self._resumed = threading.Event()  #: the operator resumed (what a waiting session awaits)
         self._stopped = threading.Event()
+        self.resumes = 0  #: resumes carried out
 
     # -- the operator's thread ----------------------------------------------------------------
-    def command(self, name: str, source: str = "operator") -> tuple[str, float | None]:
+    def command(
+        self, name: str, source: str = "operator", reason: str | None = None
+    ) -> tuple[str, float | None]:
         """pause, resume, estop, reset or stop: the supervisor's state after it (``stopping``
         after a stop), and when it took effect on the loop's clock [s] (None: no loop yet, or a
         stop, which takes effect after the current round). Thread-safe. `source` names who gave
-        it in its event.
+        it in its event, `reason` why (when not the operator's own choice).
 
         A resume goes on from a pause, or after a fault once it is reset (an arm and a start).
 
@@ -131,7 +137,8 @@ class Operator:
             raise InputError(f"command {name!r}: expected one of {', '.join(OPERATOR_COMMANDS)}")
         with self._lock:
             state, time_s = self._carry_out(name)
-            self._events.append((COMMAND_CAUSES[name], time_s, source))
+            values = {"source": source} if reason is None else {"source": source, "reason": reason}
+            self._events.append((COMMAND_CAUSES[name], time_s, values))
             return state, time_s
 
     def _carry_out(self, name: str) -> tuple[str, float | None]:
@@ -156,6 +163,9 @@ class Operator:
         return loop.command_timed(name)
 
     def _resume(self, loop: ControlLoop) -> tuple[str, float | None]:
+        why = self.resume_check() if self.resume_check is not None else None
+        if why is not None:
+            raise CommandRefusedError(f"resume refused: {why}")
         state = loop.command("status")
         if state == "fault":
             raise CommandRefusedError(
@@ -167,6 +177,7 @@ class Operator:
             state = loop.command("arm")
         # both refused while a handle is pushed (the small-force check)
         answer = loop.command_timed("resume" if state == "paused" else "start")
+        self.resumes += 1
         self._resumed.set()
         return answer
 
@@ -176,8 +187,8 @@ class Operator:
         with self._lock:
             taken, self._events = self._events, []
         return [
-            EventRecord(now_s if t is None else t, round_index, "operator", cause, {"source": who})
-            for cause, t, who in taken
+            EventRecord(now_s if t is None else t, round_index, "operator", cause, values)
+            for cause, t, values in taken
         ]
 
     @property

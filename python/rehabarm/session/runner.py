@@ -24,6 +24,9 @@ earlier rounds (``RunOptions.history``: the stored rounds of earlier sessions), 
 in-silico sweep of the virtual subject over the allowed levels (``pretrain_rounds`` of the
 protocol, :mod:`rehabarm.session.pretrain`), or from both. What happens is told to a listener
 as typed events (:mod:`rehabarm.session.events`).
+
+The subject's display (``RunOptions.display``, :mod:`rehabarm.session.display_watch`), once
+there, is watched while rounds run (lost, it pauses the robot); rounds follow its countdown.
 """
 
 from __future__ import annotations
@@ -31,11 +34,11 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Mapping, Sequence
+from functools import partial
 from typing import Any, Literal
 
 import numpy as np
 
-from rehabarm import __version__
 from rehabarm.adapt.difficulty import DifficultyController
 from rehabarm.assess.desired import DesiredIndicators
 from rehabarm.assess.errors import reference
@@ -48,12 +51,13 @@ from rehabarm.field.learning import EtaLearner
 from rehabarm.model.bench import Setup
 from rehabarm.model.subject import SIDES, Subject, fm_ue_per_side
 from rehabarm.model.workspace import Workspace, build_workspaces
+from rehabarm.session.display_watch import DisplayWatch
 from rehabarm.session.driver import LET_GO_ROUND, Columns, LoopDriver, Timings
 from rehabarm.session.events import Listener, RoundStarted, SessionEvent, SessionStarted
-from rehabarm.session.journal import Journal
+from rehabarm.session.journal import Journal, open_session
 from rehabarm.session.options import RunOptions, SessionResult
 from rehabarm.session.plan import PlannedRound, level_plans, plan_rounds
-from rehabarm.session.pretrain import pretrain, stored_groups, sweep_groups, sweep_plan
+from rehabarm.session.pretrain import from_history, pretrain, sweep_groups, sweep_plan
 from rehabarm.session.protocol import Phase, Protocol, ProtocolSource
 from rehabarm.session.records import EventRecord, RoundRecord, SideRound
 from rehabarm.session.recovery import Operator
@@ -125,6 +129,8 @@ class SessionRunner:
         )
         self.listener = listener
         self.operator = Operator(present=opts.operator)
+        self.display = DisplayWatch(opts.display, self.protocol.display, self.operator)
+        self.display.check_start(self.protocol.name, self.in_silico)
         self.loop: ControlLoop | None = None  #: the running loop
         self.rounds = plan_rounds(self.protocol, self.workspaces)
         self.affected_side = None if subject.affected_side == "none" else subject.affected_side
@@ -243,13 +249,6 @@ class SessionRunner:
 
     def _open_store(self, store: Any) -> int | None:
         """The session in `store` (None without one), with its resolved configuration."""
-        if store is None:
-            return None
-        name = self.options.subject_name or f"subject-{self.subject.height_mm:.0f}mm"
-        subject_id = self.options.subject_id
-        if subject_id is None:
-            subject_id = store.ensure_subject(name, self.subject.model_dump(mode="json"))
-        setup_id = store.ensure_setup(self.setup.model_dump(mode="json"))
         config = {
             "protocol": self.protocol.resolved(),
             "limits": self.limits.model_dump(mode="json"),
@@ -263,10 +262,11 @@ class SessionRunner:
             "pretrain": self.options.pretrain,
             "history_rounds": len(self.options.history),
         }
-        return int(store.start_session(
-            subject_id, setup_id, self.protocol.name, self.protocol_text, config, __version__,
-            self.options.seed,
-        ))  # fmt: skip
+        name = self.options.subject_name or f"subject-{self.subject.height_mm:.0f}mm"
+        return open_session(
+            store, name, self.subject, self.options.subject_id, self.setup, self.protocol.name,
+            self.protocol_text, config, self.options.seed,
+        )  # fmt: skip
 
     @property
     def _j(self) -> Journal:
@@ -321,11 +321,18 @@ class SessionRunner:
                 loop.set_levels(side, k[side], eta[side])
             leader = self.protocol.coupling.leader_side(self.affected_side or "none")
             loop.set_coupling(leader if phase.is_mirror else None)
+            idle = partial(self._idle, index, True)
+            while not self.display.count_down(loop, planned.index, self._tell, idle):
+                self._ensure_running(loop, index)  # paused or faulted meanwhile: then again
             if loop.mode != "stepped":
                 loop.drain()  # real time: what came between rounds belongs to no round
             loop.begin_round(planned.index)
             ticks = round(planned.duration_s * loop.rate_hz)
-            rows, faults = self._driver.run_ticks(ticks, self._j.sink(index))
+            self._driver.watch = self._watch_display
+            try:
+                rows, faults = self._driver.run_ticks(ticks, self._j.sink(index))
+            finally:
+                self._driver.watch = None
             t0 = float(rows["t_s"][0])  # the round's start on the session's (the loop's) clock
             if not faults:
                 result.simulated_s += planned.duration_s
@@ -355,6 +362,7 @@ class SessionRunner:
         sides: dict[str, SideRound],
         duration_s: float | None = None,
     ) -> None:
+        self.display.round_finished(planned.phase.task, planned.phase.assessment, status)
         record = RoundRecord(
             index=index,
             phase=planned.phase.name,
@@ -392,14 +400,20 @@ class SessionRunner:
             self._j.round_event(cause, values)
         return record
 
+    def _watch_display(self) -> None:
+        if (why := self.display.watch()) is not None:  # not paused: the robot already held
+            self._j.event(EventRecord(self._now_s, None, "session", "DisplayLost", {"reason": why}))
+
     # -- faults (rehabarm.session.recovery) ---------------------------------------------------
-    def _idle(self, index: int) -> None:
-        """While the robot holds between rounds: the heartbeat, the live view told, each
-        fault raised meanwhile (another e-stop) and the operator's commands recorded."""
+    def _idle(self, index: int, watch: bool = False) -> None:
+        """Between rounds: the heartbeat, the live view told, each fault raised meanwhile
+        (another e-stop) and the operator's commands recorded; `watch`: the display too."""
         assert self._driver is not None
         self._j.between_rounds(self._driver.idle())
         self._j.faults(self._driver.loop.faults(), index)
         self._j.operator_events()
+        if watch:
+            self._watch_display()
 
     def _start(self, loop: ControlLoop) -> None:
         """Arm and start after a first sample. A fault before it (an e-stop latched while
@@ -454,15 +468,13 @@ class SessionRunner:
     # -- pre-training (rehabarm.session.pretrain) ---------------------------------------------
     def _pretrain_from_history(self, controllers: Controllers) -> None:
         """Earlier rounds to the controllers of the levels they belong to
-        (:func:`rehabarm.session.pretrain.stored_groups`)."""
+        (:func:`rehabarm.session.pretrain.from_history`)."""
         wants = {i: self._want(phase) for i, phase in enumerate(self.protocol.difficulty_levels())}
-        plans = {r.level or 0: r for r in reversed(level_plans(self.protocol, self.workspaces))}
-        k_range = self.protocol.difficulty.controller.k_range
-        data = stored_groups(self.options.history, wants, k_range, plans)
-        groups = {f"{level}/{side}": len(v) for (level, side), v in sorted(data.items())}
-        start_k = pretrain(controllers, data)
-        self._pretrained(rounds=len(self.options.history), source="stored", groups=groups,
-                         start_k=start_k)  # fmt: skip
+        values = from_history(
+            self.options.history, wants, level_plans(self.protocol, self.workspaces),
+            self.protocol.difficulty.controller.k_range, controllers,
+        )  # fmt: skip
+        self._j.event(EventRecord(0.0, None, "session", "Pretrained", values))
 
     def _pretrain(self, controllers: Controllers) -> None:
         """The in-silico sweep (:mod:`rehabarm.session.pretrain`) on the virtual subject,
@@ -483,10 +495,6 @@ class SessionRunner:
         finally:
             loop.close()
         start_k = pretrain(controllers, data)
-        self._pretrained(rounds=n, source="in silico", sides_without_movement=still,
-                         broken_reaches=broken, start_k=start_k)  # fmt: skip
-
-    def _pretrained(self, **values: Any) -> None:
-        """The ``Pretrained`` event: what the networks learnt from and the level each
-        controller starts at when its networks chose it (``start_k``)."""
+        values = {"rounds": n, "source": "in silico", "sides_without_movement": still,
+                  "broken_reaches": broken, "start_k": start_k}  # fmt: skip
         self._j.event(EventRecord(0.0, None, "session", "Pretrained", values))

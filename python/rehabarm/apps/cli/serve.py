@@ -43,8 +43,13 @@ def serve(
             show_envvar=False,
         ),
     ] = None,
+    display_hz: Annotated[
+        float | None,
+        typer.Option("--display-hz", help="Frames a second to the subject's display (120)."),
+    ] = None,
 ) -> None:
-    """Serve the dashboard (docs/guide/dashboard.md) until Ctrl-C."""
+    """Serve the dashboard (docs/guide/dashboard.md) and the subject's display
+    (docs/guide/display.md) until Ctrl-C."""
     from rehabarm.apps.server import run
     from rehabarm.apps.server.security import check_bind
     from rehabarm.control.devices import parse_device
@@ -54,4 +59,5 @@ def serve(
     check_bind(host, token)  # before the database is opened: exit 2 with the reason
     parse_device(device)
     setup = load_setup(setup_file)
-    run(host, port, database_url(db), device=device, protocols=protocols, token=token, setup=setup)
+    run(host, port, database_url(db), device=device, protocols=protocols, token=token, setup=setup,
+        display_hz=display_hz)  # fmt: skip

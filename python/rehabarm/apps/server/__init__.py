@@ -30,6 +30,7 @@ def create_app(
     token: str | None = None,
     setup: Setup | None = None,
     workspace_samples: int = 1_000_000,
+    display_hz: float | None = None,
 ) -> FastAPI:
     """The dashboard's app on the database `db` (opened now: StoreError before serving).
 
@@ -41,6 +42,7 @@ def create_app(
     token : the access token every request must carry (rehabarm.apps.server.security); None: none;
         InputError (before the database is opened) unless printable ASCII without spaces
     workspace_samples : joint configurations per side for a subject's workspace
+    display_hz : frames a second to the subject's display (None: the display's default)
     """
     from rehabarm.apps.server.app import build_app
     from rehabarm.apps.server.context import Context, load_protocols
@@ -50,7 +52,7 @@ def create_app(
     check_token(token)
     sources = load_protocols(None if protocols is None else Path(protocols))
     store = open_store(db)
-    ctx = Context(store, str(db), device, sources, setup, workspace_samples)
+    ctx = Context(store, str(db), device, sources, setup, workspace_samples, display_hz)
     app = build_app(ctx)
     app.add_middleware(BodyLimit)  # inside the guard: a refused request's body is never read
     app.add_middleware(Guard, token=token)
@@ -66,6 +68,7 @@ def run(
     protocols: str | os.PathLike[str] | None = None,
     token: str | None = None,
     setup: Setup | None = None,
+    display_hz: float | None = None,
 ) -> None:
     """Serve the dashboard until interrupted; InputError (before anything starts) for a
     non-local `host` without a `token`, or a token that check_token refuses. No log line shows
@@ -75,7 +78,9 @@ def run(
     from rehabarm.apps.server.logs import log_config
 
     check_bind(host, token)
-    app = create_app(db, device=device, protocols=protocols, token=token, setup=setup)
+    app = create_app(
+        db, device=device, protocols=protocols, token=token, setup=setup, display_hz=display_hz
+    )
     uvicorn.run(
         app, host=host, port=port, log_level="info", log_config=log_config(token), ws="websockets"
     )

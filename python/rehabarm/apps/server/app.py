@@ -29,7 +29,8 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from rehabarm import __version__
 from rehabarm.apps.server import messages as m
 from rehabarm.apps.server.context import Context
-from rehabarm.apps.server.live import Client, event_message, round_row
+from rehabarm.apps.server.display_routes import display_routes
+from rehabarm.apps.server.live import event_message, round_row, send_all
 from rehabarm.apps.server.openapi import answers, describe, file_answer, methods
 from rehabarm.errors import (
     CommandRefusedError,
@@ -61,10 +62,12 @@ def build_app(ctx: Context) -> FastAPI:
     @asynccontextmanager
     async def lifespan(_: FastAPI) -> AsyncIterator[None]:
         await ctx.hub.start()
+        await ctx.display.start()
         try:
             yield
         finally:
             await asyncio.to_thread(ctx.shutdown)
+            await ctx.display.stop()
             await ctx.hub.stop()
 
     app = FastAPI(
@@ -79,6 +82,7 @@ def build_app(ctx: Context) -> FastAPI:
     _subject_routes(app, ctx)
     _session_routes(app, ctx)
     _live_routes(app, ctx)
+    display_routes(app, ctx.display, ctx.known_session)
 
     @app.get("/api/health", response_model=m.Health)
     def health() -> m.Health:
@@ -414,7 +418,7 @@ def _live_routes(app: FastAPI, ctx: Context) -> None:
     async def live(ws: WebSocket) -> None:
         await ws.accept()
         client = ctx.hub.register()
-        sender = asyncio.create_task(_send(ws, client))
+        sender = asyncio.create_task(send_all(ws, client))
         try:
             while True:  # the client sends nothing that matters: wait for it to leave
                 message = await ws.receive()
@@ -425,11 +429,3 @@ def _live_routes(app: FastAPI, ctx: Context) -> None:
         finally:
             ctx.hub.unregister(client)
             sender.cancel()
-
-
-async def _send(ws: WebSocket, client: Client) -> None:
-    try:
-        while True:
-            await ws.send_text(await client.get())
-    except (WebSocketDisconnect, RuntimeError, OSError):  # the client left mid-send
-        return

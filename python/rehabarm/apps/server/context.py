@@ -15,6 +15,7 @@ from fastapi import HTTPException
 
 from rehabarm import __version__
 from rehabarm.apps.server import messages as m
+from rehabarm.apps.server.display import DisplayHub
 from rehabarm.apps.server.live import LiveHub
 from rehabarm.apps.server.sessions import SessionManager
 from rehabarm.errors import ConfigError, InputError
@@ -65,6 +66,7 @@ class Context:
         protocols: dict[str, ProtocolSource],
         setup: Setup | None = None,
         workspace_samples: int = 1_000_000,
+        display_hz: float | None = None,
     ) -> None:
         self.store = store
         self.device = device
@@ -72,7 +74,8 @@ class Context:
         self.setup = setup or Setup()
         self.workspace_samples = workspace_samples
         self.hub = LiveHub(__version__, device)
-        self.manager = SessionManager(db_url, self.hub, self.setup)
+        self.display = DisplayHub(self.setup, self.hub, self._latest, display_hz)
+        self.manager = SessionManager(db_url, self.hub, self.setup, self.display)
         self._spaces: dict[str, dict[str, Workspace]] = {}
         self._spaces_lock = threading.Lock()
         self._reports = tempfile.TemporaryDirectory(prefix="rehabarm-reports-")
@@ -131,6 +134,22 @@ class Context:
         return {side: [list(p) for p in PAPER_TARGETS_MM[side]] for side in SIDES}
 
     # -- sessions ---------------------------------------------------------------------------
+    def _latest(self) -> Mapping[str, Any] | None:
+        """The running session loop's latest tick (the display's frames)."""
+        runner = self.manager.runner
+        loop = runner.loop if runner is not None else None
+        return loop.latest() if loop is not None else None
+
+    def known_session(self, session_id: int) -> str | None:
+        """Why the display cannot show session `session_id` (None: it runs)."""
+        try:
+            info = self.store.session(session_id)
+        except InputError:
+            return f"session {session_id} does not exist"
+        if info.status != "running":
+            return f"session {session_id} has ended ({info.status})"
+        return None
+
     def session_info(self, session_id: int) -> Any:
         try:
             return self.store.session(session_id)

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
+from fastapi import WebSocket, WebSocketDisconnect
 
 from rehabarm.apps.server.messages import (
     STATE_NAMES,
@@ -56,7 +57,7 @@ from rehabarm.session.events import (
 )
 from rehabarm.session.records import EventRecord, RoundRecord
 
-__all__ = ["Client", "LiveHub", "round_row"]
+__all__ = ["Client", "LiveHub", "round_row", "send_all"]
 
 log = logging.getLogger("rehabarm.server")
 PROFILE_POINTS = 300  #: the most points of a profile message
@@ -265,6 +266,12 @@ class LiveHub:
             sides=sides,
         )
 
+    def planned_now(self) -> Any | None:
+        """The runner's PlannedRound that runs (or last ran), None before the first."""
+        with self._lock:
+            now = self._now
+            return now.plan[now.round] if now.round is not None else None
+
     def state(self) -> dict[str, Any]:
         """{"session_id", "round", "of", "phase", "state"} now (state None before a sample)."""
         with self._lock:
@@ -380,6 +387,15 @@ class LiveHub:
             return
         with contextlib.suppress(RuntimeError):  # the loop closed meanwhile (shutting down)
             loop.call_soon_threadsafe(self._publish, text, False)
+
+
+async def send_all(ws: WebSocket, client: Client) -> None:
+    """Send `client`'s queue on `ws` until the socket goes."""
+    try:
+        while True:
+            await ws.send_text(await client.get())
+    except (WebSocketDisconnect, RuntimeError, OSError):  # the client left mid-send
+        return
 
 
 def event_message(event: EventRecord) -> EventMsg:

@@ -190,6 +190,18 @@ class CurrentSession(_Out):
     status: Literal["running", "finished", "aborted"] | None  #: of the latest session
 
 
+class DisplayStatus(_Out):
+    """The subject's display: whether it is connected and how late it draws."""
+
+    connected: bool
+    session_id: int | None
+    status: str  #: waiting, running, finished or aborted (the latest session)
+    frames_drawn: int  #: the acknowledged frames whose latency is kept
+    latency_median_ms: float | None  #: from the tick a frame shows to its drawing
+    latency_p99_ms: float | None
+    rate_hz: float  #: frames pushed a second
+
+
 class CommandResult(_Out):
     ok: bool
     state: str  #: the supervisor's state after the command (or "stopping")

@@ -23,7 +23,7 @@ import json
 from collections.abc import Awaitable, Callable, MutableMapping
 from http.cookies import CookieError, SimpleCookie
 from typing import Any
-from urllib.parse import parse_qs, quote, unquote
+from urllib.parse import parse_qs, quote, unquote, urlencode
 
 from rehabarm.errors import InputError
 
@@ -45,6 +45,8 @@ MIN_TOKEN_CHARS = 16  #: the shortest token accepted for a non-local bind
 COOKIE = "rehabarm_token"
 CSRF_HEADER = "x-rehabarm-request"
 UNSAFE_METHODS = ("POST", "PUT", "PATCH", "DELETE")
+#: The pages that take ``?token=T`` once (it becomes the cookie, then a redirect without it)
+PAGES = ("/", "/display")
 #: The largest request body served [bytes]: the largest legitimate one (a subject with its joint
 #: ranges, a session start) is a few kB.
 MAX_BODY_BYTES = 1024 * 1024
@@ -144,12 +146,14 @@ class Guard:
         if self.token is not None:
             query = parse_qs(scope.get("query_string", b"").decode("latin-1"))
             given = query.get("token", [None])[0]
-            if path == "/" and given is not None and scope["type"] == "http":
+            if path in PAGES and given is not None and scope["type"] == "http":
                 if not hmac.compare_digest(given.encode(), self.token.encode()):
                     return 401, _LOGIN_PAGE.format(why="That token is wrong."), []
                 value = quote(self.token, safe="")  # a cookie value holds no ; , " or \
                 cookie = f"{COOKIE}={value}; HttpOnly; SameSite=Strict; Path=/"
-                return 303, "", [("location", "/"), ("set-cookie", cookie)]
+                rest = urlencode([(k, v) for k, vs in query.items() if k != "token" for v in vs])
+                where = f"{path}?{rest}" if rest else path
+                return 303, "", [("location", where), ("set-cookie", cookie)]
             if not self._authorised(headers):
                 if api:
                     return (

@@ -22,6 +22,7 @@ import threading
 from collections.abc import Mapping
 from typing import Literal
 
+from rehabarm.apps.server.display import DisplayHub
 from rehabarm.apps.server.live import LiveHub
 from rehabarm.control.devices import VirtualSubject, parse_device
 from rehabarm.errors import SessionError
@@ -42,9 +43,16 @@ START_TIMEOUT_S = 60.0
 class SessionManager:
     """Starts sessions (one at a time), forwards commands, knows the latest one's status."""
 
-    def __init__(self, db_url: str, hub: LiveHub, setup: Setup | None = None) -> None:
+    def __init__(
+        self,
+        db_url: str,
+        hub: LiveHub,
+        setup: Setup | None = None,
+        display: DisplayHub | None = None,
+    ) -> None:
         self.db_url = db_url
         self.hub = hub
+        self.display = display
         self.setup = setup or Setup()
         self.runner: SessionRunner | None = None
         self.thread: threading.Thread | None = None
@@ -77,14 +85,20 @@ class SessionManager:
             virtual = VirtualSubject.impaired(subject.affected_side, fm_ue)
             started = threading.Event()
 
+            display = self.display
+
             def listen(event: SessionEvent) -> None:
                 if isinstance(event, SessionStarted):
                     assert event.session_id is not None  # the runner has a store
                     self.session_id = event.session_id
                     self.hub.begin(event.session_id, list(event.rounds), subject_id, workspaces)
+                    if display is not None:
+                        display.begin(event.session_id, source.protocol, workspaces)
                     started.set()
                 else:
                     self.hub.on_event(event)
+                    if display is not None:
+                        display.on_event(event)
 
             runner = SessionRunner(
                 source,
@@ -98,6 +112,7 @@ class SessionManager:
                     operator=True,
                     subject_name=pseudonym,
                     subject_id=subject_id,
+                    display=None if display is None else display.link,
                 ),
                 listener=listen,
             )
@@ -135,6 +150,8 @@ class SessionManager:
             self.status, self.reason = status, reason
             started.set()
             self.hub.end(self.session_id, status, reason)
+            if self.display is not None:
+                self.display.end(status, reason)
             if store is not None:
                 store.close()
 
