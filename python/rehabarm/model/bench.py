@@ -17,9 +17,10 @@ them every tick (docs/safety.md), and a protocol may tighten them, never loosen 
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
 import numpy as np
+from numpy.typing import NDArray
 from pydantic import Field, model_validator
 
 from rehabarm.config import Bounds, ConfigModel, FieldCheckError, Range, range_within, within
@@ -244,7 +245,8 @@ class Setup(ConfigModel):
     def travel_m(self, side: Side) -> np.ndarray:
         """Travel box of a handle, shape (3, 2): rows x, y, z; columns min, max [m]."""
         t: HandleTravel = getattr(self.travel, check_side(side))
-        return np.array([t.x_mm, t.y_mm, t.z_mm]) * 1e-3
+        box: NDArray[Any] = np.array([t.x_mm, t.y_mm, t.z_mm]) * 1e-3
+        return box
 
     def device_to_axis(self, side: str, p_device_m: np.ndarray) -> np.ndarray:
         """Device-frame positions -> the handle's own axis coordinates (Eq 1-2's 0.5 L_b term).

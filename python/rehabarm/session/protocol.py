@@ -207,7 +207,7 @@ class Phase(ConfigModel):
         """A reach's from and to targets of `side` [m], shape (2, 2); the right mirrored."""
         if self.targets_mm is None:
             raise InputError(f"phase {self.name!r}: a {self.task} has no targets")
-        t = np.asarray(self.targets_mm, dtype=float) * 1e-3
+        t: NDArray[np.float64] = np.asarray(self.targets_mm, dtype=float) * 1e-3
         if check_side(side) == "right":
             t[:, 0] = -t[:, 0]
         return t

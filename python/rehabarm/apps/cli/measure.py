@@ -5,10 +5,11 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import numpy as np
 import typer
+from numpy.typing import NDArray
 
 from rehabarm.apps.cli.common import (
     JsonOpt,
@@ -88,7 +89,8 @@ def _point_mm(text: str, option: str) -> np.ndarray:
             f"{option}: {text!r}: expected two numbers 'x,y' in mm, each within "
             f"{MAX_POSITION_MM:g} mm of the device-frame origin"
         )
-    return np.asarray(values) * 1e-3
+    point: NDArray[Any] = np.asarray(values) * 1e-3
+    return point
 
 
 @app.command()

@@ -77,7 +77,7 @@ function receive(m) {
       break;
     case "result": state.result = m; break;
     case "frame": state.frame = m; break;
-    case "refused": state.refused = m.reason; break;
+    case "refused": state.refused = m.reason; shown.reason = m.reason; break;
   }
 }
 
@@ -141,11 +141,15 @@ function drawTask() {
   }
   const frame = state.frame;
   if (frame && state.map) {
+    const drawn = { seq: frame.seq };
     for (const side of SIDES) {
       const p = px(frame[`${side}_mm`]);
       disc(p, SIZES.cursor + SIZES.cursorRing, PALETTE.text);
       disc(p, SIZES.cursor, PALETTE[side]);
+      drawn[`${side}_mm`] = frame[`${side}_mm`];
+      drawn[`${side}_px`] = p;
     }
+    shown.cursor = drawn;
   }
 }
 
@@ -157,7 +161,8 @@ function drawResult(result) {
   ctx.font = "34px system-ui, sans-serif"; ctx.fillText(text("result"), x0 + 24, y0 + 18);
   let top = y0 + 76;
   if (result.profile) {
-    const ch = result.indicators ? h * 0.42 : h - 110;
+    top += 20; // the legend above the chart
+    const ch = result.indicators ? h * 0.38 : h - 130;
     drawProfile(result.profile, x0 + 24, top, w - 48, ch);
     top += ch + 24;
   }
@@ -181,8 +186,9 @@ function drawProfile(profile, x, y, w, h) {
   const desired = profile.left.desired_mm_s;
   if (desired) curve(profile.left.t_s, desired, PALETTE.desired, 4, [14, 10]);
   for (const s of SIDES) curve(profile[s].t_s, profile[s].speed_mm_s, PALETTE[s], 5);
-  ctx.font = "22px system-ui, sans-serif"; ctx.fillStyle = PALETTE.dim;
-  ctx.fillText(`${text("speed")} — - - ${text("target")}`, x + 8, y + 8);
+  ctx.font = "22px system-ui, sans-serif"; ctx.fillStyle = PALETTE.dim; ctx.textAlign = "right";
+  ctx.fillText(`${text("speed")}: — ${text("you")}   - - ${text("target")}`, x + w - 8, y - 30);
+  ctx.textAlign = "left";
 }
 
 function drawIndicators(indicators, x, y, w) {
