@@ -166,6 +166,7 @@ def test_a_robot_session_without_the_display_its_protocol_requires_is_refused(
     assert done.returncode == 2, done.stderr
     assert "needs the subject's display on a robot (display.required)" in done.stderr
     assert "Traceback" not in done.stderr
+    assert not (tmp_path / "s.db").exists(), "refused before the database"
     assert in_silico.returncode == 0, in_silico.stderr  # in silico a session may run without one
 
 

@@ -201,17 +201,34 @@ def session_run(
             "--sweep/--no-sweep", help="Also pre-train on the protocol's in-silico sweep."
         ),
     ] = True,
+    display: Annotated[
+        bool,
+        typer.Option(
+            "--display/--no-display",
+            help="Serve the subject's display (/display) while the session runs; in silico "
+            "the session then runs in real time.",
+        ),
+    ] = False,
+    display_port: Annotated[
+        int, typer.Option("--display-port", help="TCP port of the subject's display.")
+    ] = 8001,
+    display_wait_s: Annotated[
+        float,
+        typer.Option(
+            "--display-wait-s", help="How long to wait for the display to connect before starting."
+        ),
+    ] = 120.0,
     as_json: JsonOpt = False,
 ) -> None:
     """Run a protocol for a subject on a device; every round is stored as it finishes.
 
     On a robot a fault that needs the operator (an e-stop always) ends the session: resetting
-    and resuming is the dashboard's (rehabarm serve).
+    and resuming is the dashboard's (rehabarm serve); so does a pause when the subject's
+    display is lost (docs/guide/display.md).
     """
-    from rehabarm.control.devices import VirtualSubject, parse_device
+    from rehabarm.control.devices import SimDevice, VirtualSubject, parse_device
     from rehabarm.session.protocol import read_protocol
-    from rehabarm.session.runner import RunOptions, SessionRunner
-    from rehabarm.store import open_store
+    from rehabarm.session.runner import RunOptions
 
     subject = load_subject(subject_file, height_mm)
     if affected_side is not None:
@@ -230,18 +247,38 @@ def session_run(
     virtual = VirtualSubject.impaired(subject.affected_side, fm_ue, seed=seed)
     robot = parse_device(device, virtual)
     source.protocol.limits_on(setup.limits)
-    with open_store(database_url(db)) as store:
-        for i in pretrain_from or []:
-            store.session(i)  # an InputError naming a session that is not there
-        options = RunOptions(
-            seed=seed,
-            eta0=None if eta0 is None else {s: eta0 for s in SIDES},
-            pretrain=sweep,
-            history=[r for i in pretrain_from or [] for r in store.rounds(i)],
-            sweep_subject=virtual,
-            subject_name=name,
+    if not 0 < display_port < 65536:
+        raise InputError(f"--display-port {display_port}: expected 1..65535")
+    if not 0.0 < display_wait_s <= 3600.0:
+        raise InputError(f"--display-wait-s {display_wait_s:g}: expected more than 0, at most 3600")
+    if not isinstance(robot, SimDevice) and source.protocol.display.required and not display:
+        raise InputError(
+            f"protocol {source.protocol.name!r} needs the subject's display on a robot "
+            "(display.required): give --display, or set display.required = false"
         )
-        result = SessionRunner(source, subject, setup, device=robot, options=options).run(store)
+    screen = None
+    if display:
+        from rehabarm.apps.server.standalone import DisplayServer
+
+        screen = DisplayServer(setup, port=display_port)
+        screen.start()
+        typer.echo(f"the subject's display: {screen.url}", err=True)
+    try:
+        result = _run_session(
+            source, subject, setup, robot, db, screen, display_wait_s,
+            RunOptions(
+                seed=seed,
+                eta0=None if eta0 is None else {s: eta0 for s in SIDES},
+                pretrain=sweep,
+                sweep_subject=virtual,
+                subject_name=name,
+                realtime=display,
+            ),
+            pretrain_from or [],
+        )  # fmt: skip
+    finally:
+        if screen is not None:
+            screen.stop()
     out = {
         "session": result.session_id,
         "status": result.status,
@@ -256,3 +293,38 @@ def session_run(
         else f"session {out['session']}: {out['status']}, "
         f"{out['rounds']} rounds, eta {out['eta_final']}"
     )
+
+
+def _run_session(
+    source: Any,
+    subject: Subject,
+    setup: Any,
+    robot: Any,
+    db: str | None,
+    screen: Any,
+    display_wait_s: float,
+    options: Any,
+    pretrain_from: list[int],
+) -> Any:
+    """The session run: its store opened, its history read, its display awaited on a robot."""
+    import dataclasses
+
+    from rehabarm.control.devices import SimDevice
+    from rehabarm.session.runner import SessionRunner
+    from rehabarm.store import open_store
+
+    if screen is not None:
+        options = dataclasses.replace(options, display=screen.display.link)
+        if not isinstance(robot, SimDevice):  # before the database is created
+            screen.wait_for_display(display_wait_s)
+    with open_store(database_url(db)) as store:
+        for i in pretrain_from:
+            store.session(i)  # an InputError naming a session that is not there
+        options = dataclasses.replace(
+            options, history=[r for i in pretrain_from for r in store.rounds(i)]
+        )
+        runner = SessionRunner(source, subject, setup, device=robot, options=options)
+        if screen is not None:
+            runner.listener = screen.listener(source.protocol, runner.workspaces)
+            screen.runner = runner
+        return runner.run(store)
