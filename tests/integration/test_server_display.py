@@ -149,3 +149,16 @@ def test_a_display_that_goes_during_a_round_pauses_the_session_within_its_limit(
         assert "acknowledged no frame" in pauses[0]["values"]["reason"] or (
             "disconnected" in pauses[0]["values"]["reason"]
         )
+
+
+def test_a_robot_session_without_the_display_its_protocol_requires_is_refused(
+    tmp_path: Path,
+) -> None:
+    with client(tmp_path) as c:
+        subject = add_subject(c)
+        body = {"subject_id": subject["id"], "protocol": "tiny", "device": "udp://127.0.0.1:9"}
+        answer = c.post("/api/sessions", json=body, headers=CSRF)
+        assert answer.status_code == 422, answer.text
+        assert "needs the subject's display on a robot (display.required)" in answer.json()[
+            "detail"]  # fmt: skip
+        assert c.get("/api/sessions").json() == []  # nothing stored, nothing moved

@@ -9,7 +9,6 @@ server's own API, read beside it with urllib. Screenshots go to tests/artifacts/
 from __future__ import annotations
 
 import json
-import os
 import socket
 import subprocess
 import sys
@@ -21,16 +20,17 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from playwright.sync_api import Browser, Page, expect, sync_playwright
+from playwright.sync_api import Browser, Page, expect
 
 pytestmark = pytest.mark.slow  # a real browser and sessions in real time: about a minute
 
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking"]
 #: Four rounds of 1.2 s reaches and 0.3 s rests: about 6 s of simulated robot in real time.
 TINY_PROTOCOL = """
 name = "tiny"
 description = "browser tests: four short reaches between the paper's targets"
+
+[display]
+required = false  # the emulated robot of test_device_lost_is_shown has no subject to see one
 
 [[phases]]
 name = "reach"
@@ -125,19 +125,6 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
     running = _start_server(tmp_path_factory.mktemp("dashboard"), _free_port())
     yield running
     _stop_server(running)
-
-
-@pytest.fixture(scope="module")
-def browser() -> Iterator[Browser]:
-    if not Path(CHROMIUM).exists():
-        message = f"{CHROMIUM} is missing (make test installs Debian's chromium)"
-        if os.environ.get("CI") == "true":
-            pytest.fail(message)
-        pytest.skip(message)
-    with sync_playwright() as p:
-        chromium = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-        yield chromium
-        chromium.close()
 
 
 @pytest.fixture

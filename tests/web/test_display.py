@@ -10,16 +10,14 @@ Screenshots go to tests/artifacts/display-*.png.
 from __future__ import annotations
 
 import json
-import os
 import time
 import urllib.request
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-from playwright.sync_api import Browser, Page, sync_playwright
+from playwright.sync_api import Browser, Page
 
 from rehabarm.model.bench import Setup
 from rehabarm.session.protocol import PAPER_TARGETS_MM
@@ -27,8 +25,6 @@ from serverkit import serve
 
 pytestmark = pytest.mark.slow  # a real browser and a session in real time
 
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking"]
 TOKEN = "display-browser-token-0123"
 WIDTH, HEIGHT = 1280, 800
 GOAL_RGB = (0xF0, 0xE4, 0x42)  #: the goal's colour (display.js PALETTE.goal)
@@ -60,19 +56,6 @@ def _call(base: str, method: str, path: str, body: Any = None) -> Any:
     with urllib.request.urlopen(request, timeout=60) as answer:
         text = answer.read().decode()
         return json.loads(text) if text else None
-
-
-@pytest.fixture(scope="module")
-def browser() -> Iterator[Browser]:
-    if not Path(CHROMIUM).exists():
-        message = f"{CHROMIUM} is missing (make test installs Debian's chromium)"
-        if os.environ.get("CI") == "true":
-            pytest.fail(message)
-        pytest.skip(message)
-    with sync_playwright() as p:
-        chromium = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-        yield chromium
-        chromium.close()
 
 
 def _page(browser: Browser, url: str) -> tuple[Page, list[str]]:

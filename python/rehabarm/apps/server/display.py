@@ -21,7 +21,6 @@ One display per station (:class:`~rehabarm.session.display.DisplayLink`): it con
 
 from __future__ import annotations
 
-import asyncio
 import contextlib
 import json
 import math
@@ -33,7 +32,7 @@ from typing import Any
 
 from shapely.geometry import Polygon
 
-from rehabarm.apps.server.live import Client, LiveHub
+from rehabarm.apps.server.live import Broadcaster, Client, LiveHub, paced
 from rehabarm.apps.server.messages import STATE_NAMES
 from rehabarm.control.tasks import Reach, Trace
 from rehabarm.errors import InputError
@@ -67,7 +66,7 @@ def _mm(points_m: Any) -> list[list[float]]:
     return [[float(x) * 1e3, float(y) * 1e3] for x, y, *_ in points_m]
 
 
-class DisplayHub:
+class DisplayHub(Broadcaster):
     """The station's display (module docstring).
 
     Parameters
@@ -107,20 +106,8 @@ class DisplayHub:
         self._scene: str | None = None
         self._workspaces: Mapping[str, Workspace] = {}
         self._d0_mm = 0.0
-        self._loop: asyncio.AbstractEventLoop | None = None
-        self._task: asyncio.Task[None] | None = None
 
     # -- the event loop side ----------------------------------------------------------------
-    async def start(self) -> None:
-        self._loop = asyncio.get_running_loop()
-        self._task = asyncio.create_task(self._frames())
-
-    async def stop(self) -> None:
-        if self._task is not None:
-            self._task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await self._task
-
     def attach(self, session: int | None, known: Callable[[int], str | None]) -> Client:
         """A display connects; `known(id)` says why a session cannot be shown (None: it can).
         InputError (its message for the screen) for a session it cannot show or a second
@@ -174,16 +161,9 @@ class DisplayHub:
         except (KeyError, TypeError, ValueError, OverflowError, InputError):
             return
 
-    async def _frames(self) -> None:
-        period = 1.0 / self.rate_hz
-        loop = asyncio.get_running_loop()
-        next_at = loop.time()
-        while True:
-            next_at += period
-            delay = next_at - loop.time()
-            if delay < -period:  # fell behind: no burst to catch up
-                next_at = loop.time()
-            await asyncio.sleep(max(0.0, delay))
+    async def run(self) -> None:
+        """A frame of the latest tick at rate_hz while a display is connected."""
+        async for _ in paced(self.rate_hz):
             client = self._client
             if client is None:
                 continue

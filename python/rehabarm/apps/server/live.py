@@ -19,6 +19,7 @@ delay, so a latency measured from it errs low by as much.
 
 from __future__ import annotations
 
+import abc
 import asyncio
 import collections
 import contextlib
@@ -26,7 +27,7 @@ import logging
 import math
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import AsyncIterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -57,7 +58,7 @@ from rehabarm.session.events import (
 )
 from rehabarm.session.records import EventRecord, RoundRecord
 
-__all__ = ["Client", "LiveHub", "round_row", "send_all"]
+__all__ = ["Broadcaster", "Client", "LiveHub", "paced", "round_row", "send_all"]
 
 log = logging.getLogger("rehabarm.server")
 PROFILE_POINTS = 300  #: the most points of a profile message
@@ -101,6 +102,44 @@ def round_row(record: RoundRecord) -> dict[str, Any]:
             for s, r in record.sides.items()
         },
     }
+
+
+async def paced(rate_hz: float) -> AsyncIterator[None]:
+    """Yield at `rate_hz` on the event loop's clock; after a stall, go on from now (no burst
+    to catch up)."""
+    loop = asyncio.get_running_loop()
+    period = 1.0 / rate_hz
+    next_at = loop.time()
+    while True:
+        next_at += period
+        delay = next_at - loop.time()
+        if delay < -period:
+            next_at = loop.time()
+        await asyncio.sleep(max(0.0, delay))
+        yield
+
+
+class Broadcaster(abc.ABC):
+    """A task on the server's event loop (:meth:`run`), started and stopped with the app."""
+
+    _loop: asyncio.AbstractEventLoop | None = None
+    _task: asyncio.Task[None] | None = None
+
+    async def start(self) -> None:
+        """Start :meth:`run` on the running loop."""
+        self._loop = asyncio.get_running_loop()
+        self._task = asyncio.create_task(self.run())
+
+    async def stop(self) -> None:
+        if self._task is not None:
+            self._task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._task
+        self._task = None
+
+    @abc.abstractmethod
+    async def run(self) -> None:
+        """What runs on the loop until stopped."""
 
 
 class Client:
@@ -147,7 +186,7 @@ class _Now:
     offsets: collections.deque[tuple[float, float]] = field(default_factory=collections.deque)
 
 
-class LiveHub:
+class LiveHub(Broadcaster):
     """Runner callbacks in, WebSocket messages out (module docstring)."""
 
     def __init__(
@@ -166,23 +205,9 @@ class LiveHub:
         self.callback_errors = 0
         self._lock = threading.Lock()
         self._now = _Now()
-        self._loop: asyncio.AbstractEventLoop | None = None
-        self._task: asyncio.Task[None] | None = None
         self._greeting: list[str] = []  #: the session and workspace messages, for late clients
 
     # -- the event loop side ----------------------------------------------------------------
-    async def start(self) -> None:
-        """Start the broadcaster on the running loop."""
-        self._loop = asyncio.get_running_loop()
-        self._task = asyncio.create_task(self._broadcast())
-
-    async def stop(self) -> None:
-        if self._task is not None:
-            self._task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await self._task
-        self._task = None
-
     def hello(self) -> list[str]:
         """The first messages of a new client: hello, then the running session's."""
         first = Hello(version=self.version, device=self.device).model_dump_json()
@@ -202,17 +227,11 @@ class LiveHub:
         for client in list(self.clients):
             client.put(text, droppable)
 
-    async def _broadcast(self) -> None:
-        period = 1.0 / self.rate_hz
+    async def run(self) -> None:
+        """A frame at rate_hz while a session runs, profiles at profile_hz."""
         every = max(1, round(self.rate_hz / self.profile_hz))
         n = 0
-        next_at = asyncio.get_running_loop().time()
-        while True:
-            next_at += period
-            delay = next_at - asyncio.get_running_loop().time()
-            if delay < -period:  # fell behind (a stalled loop): do not burst to catch up
-                next_at = asyncio.get_running_loop().time()
-            await asyncio.sleep(max(0.0, delay))
+        async for _ in paced(self.rate_hz):
             if not self.active:
                 continue
             frame = self.frame(advance=True)
