@@ -325,6 +325,15 @@ def test_estop_is_on_every_view(page: Page):
         expect(button).to_be_in_viewport()
 
 
+def test_the_subject_display_button_opens_the_display(page: Page, server: Server):
+    with page.context.expect_page() as opened:
+        page.click("#open-display")
+    display = opened.value
+    display.wait_for_function("window.rehabarmDisplay && window.rehabarmDisplay.screen")
+    assert display.url == server.base + "/display"
+    display.close()
+
+
 def test_page_works_offline_and_sends_the_csrf_header(page: Page, server: Server):
     requests: list[Any] = []
     page.on("request", requests.append)
