@@ -43,9 +43,10 @@ def _protocols(tmp_path: Path) -> Path:
     return folder
 
 
-def _refused(ws) -> str:  # type: ignore[no-untyped-def]
+def _refused(ws, retry: bool = False) -> str:  # type: ignore[no-untyped-def]
     message = ws.receive_json()
     assert message["type"] == "refused", message
+    assert message["retry"] is retry, message  # a busy station only: it may be a reload
     with pytest.raises(WebSocketDisconnect) as closed:
         ws.receive_json()
     assert closed.value.code == 4409
@@ -68,7 +69,7 @@ def test_a_display_of_no_session_or_a_second_display_is_told_why(tmp_path: Path)
             for junk in ("{", "[]", '{"type": "ack", "seq": "x"}', '{"type": "size"}', "null"):
                 first.send_text(junk)  # ignored: the display commands nothing
             with c.websocket_connect(DISPLAY) as second:
-                assert "another display is already showing" in _refused(second)
+                assert "another display is already showing" in _refused(second, retry=True)
             assert c.get("/api/display").json()["connected"] is True
         page = c.get("/display")
         assert page.status_code == 200

@@ -183,3 +183,20 @@ def test_the_display_needs_the_token_and_names_a_session_it_cannot_show(
         _wait_screen(page, "waiting")
         page.context.close()
     assert not errors, f"JavaScript errors in the page: {errors}"
+
+
+def test_a_second_display_is_told_why_and_takes_over_once_the_first_goes(
+    browser: Browser, tmp_path: Path
+) -> None:
+    with serve(tmp_path) as served:
+        base = f"http://127.0.0.1:{served.port}"
+        first, errors = _page(browser, base + "/display")
+        _wait_screen(first, "waiting")
+        second, more = _page(browser, base + "/display")
+        _wait_screen(second, "refused")
+        assert "another display is already showing" in second.evaluate(
+            "window.rehabarmDisplay.reason")  # fmt: skip
+        first.context.close()  # (a reload's earlier page goes the same way)
+        _wait_screen(second, "waiting", timeout_s=10.0)
+        second.context.close()
+    assert not errors + more, f"JavaScript errors in the page: {errors + more}"

@@ -45,7 +45,7 @@ def serve(
     ] = None,
     display_hz: Annotated[
         float | None,
-        typer.Option("--display-hz", help="Frames a second to the subject's display (120)."),
+        typer.Option("--display-hz", help="Frames a second to the subject's display (60)."),
     ] = None,
 ) -> None:
     """Serve the dashboard (docs/guide/dashboard.md) and the subject's display

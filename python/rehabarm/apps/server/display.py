@@ -4,10 +4,10 @@ One display per station (:class:`~rehabarm.session.display.DisplayLink`): it con
 ``/ws/display`` (``?session=ID`` to check it shows that session), tells its canvas size
 (``size``) and answers each frame it draws with an ``ack``. The hub sends:
 
-* ``frame`` at ``rate_hz`` (60 Hz): both handles [mm] and the supervisor's state, read from the
-  loop's latest tick (:meth:`rehabarm.control.loop.ControlLoop.latest`), so a frame waits for
-  no telemetry drain; ``tick_unix_s`` is when that tick began (its monotonic time on the wall
-  clock), so that the page can measure the latency to its drawing;
+* ``frame`` at ``rate_hz`` (60 Hz by default): both handles [mm] and the supervisor's state,
+  read from the loop's latest tick (:meth:`rehabarm.control.loop.ControlLoop.latest`), so a
+  frame waits for no telemetry drain; ``tick_unix_s`` is when that tick began (its monotonic
+  time on the wall clock), so that the page can measure the latency to its drawing;
 * ``calibration``: the bench's screen map for the canvas (:mod:`rehabarm.model.display`);
 * ``scene`` at each round's start: its number, phase and each side's targets (start, goal; a
   trace's path), and, as the protocol's ``[display]`` says, the workspace and the field's zone;
@@ -21,6 +21,7 @@ One display per station (:class:`~rehabarm.session.display.DisplayLink`): it con
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import json
 import math
@@ -47,9 +48,10 @@ from rehabarm.session.records import RoundRecord
 __all__ = ["DisplayHub", "closeness"]
 
 INDICATORS = ("peak_speed_m_s", "smoothness", "duration_s")
-#: Frames a second: twice a 60 Hz screen's, so that the newest frame a redraw finds is at most
-#: 8 ms old (at 60 the age depends on the two clocks' phase: measured median 3-17 ms).
-DEFAULT_RATE_HZ = 120.0
+#: Frames a second: a 60 Hz screen's. 120 Hz halves the worst age of the frame a redraw finds,
+#: but measured no lower median and missed the latency goal on a loaded machine, where 60 Hz met
+#: it (docs/performance.md, "The subject's display").
+DEFAULT_RATE_HZ = 60.0
 RATE_RANGE_HZ = (30.0, 500.0)
 LATENCIES = 20_000  #: the most recent acknowledged frames whose latency is kept
 
@@ -97,7 +99,8 @@ class DisplayHub(Broadcaster):
         self.settings = DisplaySettings()
         self.session_id: int | None = None
         self.status = "waiting"
-        self.latencies_s: list[float] = []
+        #: tick -> drawn [s] of the session's latest acknowledged frames
+        self.latencies_s: collections.deque[float] = collections.deque(maxlen=LATENCIES)
         self._lock = threading.Lock()
         self._client: Client | None = None
         self._client_id: str | None = None
@@ -153,7 +156,7 @@ class DisplayHub(Broadcaster):
                 self.link.ack(client_id)
                 tick = self._sent.pop(seq, None)
                 if tick is not None and math.isfinite(drawn):
-                    self.latencies_s = [*self.latencies_s[-LATENCIES + 1 :], drawn - tick]
+                    self.latencies_s.append(drawn - tick)
             elif kind == "size":
                 width, height = int(message["width_px"]), int(message["height_px"])
                 screen = self.setup.display.screen_map(self.setup, width, height)
@@ -209,6 +212,7 @@ class DisplayHub(Broadcaster):
         """A session starts: its protocol (its display settings, the field's d0) and the
         subject's workspaces."""
         self.session_id, self._workspaces = session_id, workspaces
+        self.latencies_s.clear()
         self.settings, self._d0_mm = protocol.display, protocol.field.d0_mm
         self.status, self._scene = "running", None
         self._publish(self._status_message())

@@ -16,6 +16,7 @@ from rehabarm.apps.server import messages as m
 from rehabarm.apps.server.display import DisplayHub
 from rehabarm.apps.server.live import send_all
 from rehabarm.errors import InputError
+from rehabarm.session.display import DisplayBusyError
 
 __all__ = ["display_routes"]
 
@@ -62,6 +63,9 @@ def display_routes(app: FastAPI, hub: DisplayHub, known: Callable[[int], str | N
             return
         try:
             client = hub.attach(session, known)
+        except DisplayBusyError as exc:  # perhaps the page's own earlier socket, closing
+            await _refuse(ws, str(exc), retry=True)
+            return
         except InputError as exc:
             await _refuse(ws, str(exc))
             return
@@ -81,7 +85,8 @@ def display_routes(app: FastAPI, hub: DisplayHub, known: Callable[[int], str | N
             sender.cancel()
 
 
-async def _refuse(ws: WebSocket, reason: str) -> None:
-    """A screen message, then the socket closed: the display shows the reason, no trace."""
-    await ws.send_json({"type": "refused", "reason": reason})
+async def _refuse(ws: WebSocket, reason: str, retry: bool = False) -> None:
+    """A screen message, then the socket closed: the display shows the reason, no trace;
+    `retry`: it tries again (a second display, which may be its own reload)."""
+    await ws.send_json({"type": "refused", "reason": reason, "retry": retry})
     await ws.close(code=REFUSED, reason=reason[:120])

@@ -196,7 +196,7 @@ class DisplayStatus(_Out):
     connected: bool
     session_id: int | None
     status: str  #: waiting, running, finished or aborted (the latest session)
-    frames_drawn: int  #: the acknowledged frames whose latency is kept
+    frames_drawn: int  #: the session's acknowledged frames whose latency is kept (<= 20000)
     latency_median_ms: float | None  #: from the tick a frame shows to its drawing
     latency_p99_ms: float | None
     rate_hz: float  #: frames pushed a second

@@ -57,15 +57,15 @@ function connect() {
   ws.onmessage = (event) => receive(JSON.parse(event.data));
   ws.onclose = () => {
     state.ws = null;
-    if (state.refused !== null) return; // told why: no retry
-    state.link = "lost";
-    setTimeout(connect, 1000);
+    if (state.refused !== null && !state.retry) return; // told why: no retry
+    if (state.refused === null) state.link = "lost";
+    setTimeout(connect, state.refused !== null ? 2000 : 1000); // a busy station: try again
   };
 }
 
 function receive(m) {
   switch (m.type) {
-    case "calibration": state.map = m; break;
+    case "calibration": state.map = m; state.refused = null; break; // accepted
     case "status":
       state.status = m;
       if (m.status !== "running") { state.scene = null; state.countdown = null; state.result = null; }
@@ -77,7 +77,9 @@ function receive(m) {
       break;
     case "result": state.result = m; break;
     case "frame": state.frame = m; break;
-    case "refused": state.refused = m.reason; shown.reason = m.reason; break;
+    case "refused":
+      state.refused = m.reason; state.retry = Boolean(m.retry); shown.reason = m.reason;
+      break;
   }
 }
 
@@ -259,7 +261,7 @@ function tick() {
     state.ackedAt = drawn;
     shown.frames += 1;
     shown.latencies.push(drawn - frame.tick_unix_s);
-    if (shown.latencies.length > 20000) shown.latencies.shift();
+    if (shown.latencies.length > 40000) shown.latencies.splice(0, 20000); // the latest kept
     send({ type: "ack", seq: frame.seq, drawn_unix_s: drawn });
   } else if (drawn - (state.ackedAt || 0) > 0.1) { // drawing, with no new frame to show
     state.ackedAt = drawn;
