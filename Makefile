@@ -79,6 +79,7 @@ bench: install $(STAMPS)/bench-deps
 	$(PY) bench/bench_demo.py
 	@command -v chromium >/dev/null || { apt-get update -qq && apt-get install -y -qq chromium; }
 	$(PY) bench/bench_live.py
+	$(PY) bench/bench_display.py
 
 # The safety campaigns, each printing its figures (docs/safety.md, "Campaigns"); `make test`
 # runs a bounded version of each. PostgreSQL for the SIGKILL campaign (tests/pg.py).
