@@ -24,6 +24,7 @@ from __future__ import annotations
 import collections
 import contextlib
 import json
+import logging
 import math
 import threading
 import time
@@ -47,6 +48,7 @@ from rehabarm.session.records import RoundRecord
 
 __all__ = ["DisplayHub", "closeness"]
 
+log = logging.getLogger("rehabarm.server")
 INDICATORS = ("peak_speed_m_s", "smoothness", "duration_s")
 #: Frames a second: a 60 Hz screen's. 120 Hz halves the worst age of the frame a redraw finds,
 #: but measured no lower median and missed the latency goal on a loaded machine, where 60 Hz met
@@ -62,6 +64,13 @@ def closeness(measured: float | None, desired: float | None) -> float | None:
     if measured is None or desired is None or not desired or not math.isfinite(measured):
         return None
     return 100.0 * max(0.0, 1.0 - abs(measured / desired - 1.0))
+
+
+def _point_mm(x_m: float, y_m: float) -> list[float] | None:
+    """A handle's position [mm], or None when the sensor gave no finite one (JSON has no NaN)."""
+    if not (math.isfinite(x_m) and math.isfinite(y_m)):
+        return None
+    return [x_m * 1e3, y_m * 1e3]
 
 
 def _mm(points_m: Any) -> list[list[float]]:
@@ -109,6 +118,7 @@ class DisplayHub(Broadcaster):
         self._scene: str | None = None
         self._workspaces: Mapping[str, Workspace] = {}
         self._d0_mm = 0.0
+        self.errors = 0  #: frames and events that failed (logged)
 
     # -- the event loop side ----------------------------------------------------------------
     def attach(self, session: int | None, known: Callable[[int], str | None]) -> Client:
@@ -165,31 +175,37 @@ class DisplayHub(Broadcaster):
             return
 
     async def run(self) -> None:
-        """A frame of the latest tick at rate_hz while a display is connected."""
+        """A frame of the latest tick at rate_hz while a display is connected. A failure is
+        logged and counted, and the next frame tried: the frames never stop for good."""
         async for _ in paced(self.rate_hz):
-            client = self._client
-            if client is None:
-                continue
-            row = self.latest()
-            if row is None:
-                continue
-            self._seq += 1
-            offset = time.time() - time.monotonic()
-            tick_unix_s = float(row["tick_monotonic_s"]) + offset
-            self._sent[self._seq] = tick_unix_s
-            if len(self._sent) > 256:  # unacknowledged frames are forgotten
-                for seq in sorted(self._sent)[:-256]:
-                    del self._sent[seq]
-            code = int(row["state"])
-            frame = {
-                "type": "frame",
-                "seq": self._seq,
-                "tick_unix_s": tick_unix_s,
-                "state": STATE_NAMES[code] if 0 <= code < len(STATE_NAMES) else "fault",
-                "left_mm": [row["left_x_m"] * 1e3, row["left_y_m"] * 1e3],
-                "right_mm": [row["right_x_m"] * 1e3, row["right_y_m"] * 1e3],
-            }
-            client.put(json.dumps(frame), droppable=True)
+            try:
+                self._frame()
+            except Exception:  # the display's trouble must not end its frames
+                self.errors += 1
+                log.exception("display frame failed")
+
+    def _frame(self) -> None:
+        """Send the display a frame of the loop's latest tick (none without both)."""
+        client = self._client
+        row = self.latest() if client is not None else None
+        if client is None or row is None:
+            return
+        self._seq += 1
+        tick_unix_s = float(row["tick_monotonic_s"]) + time.time() - time.monotonic()
+        self._sent[self._seq] = tick_unix_s
+        if len(self._sent) > 256:  # unacknowledged frames are forgotten
+            for seq in sorted(self._sent)[:-256]:
+                del self._sent[seq]
+        code = int(row["state"])
+        frame = {
+            "type": "frame",
+            "seq": self._seq,
+            "tick_unix_s": tick_unix_s,
+            "state": STATE_NAMES[code] if 0 <= code < len(STATE_NAMES) else "fault",
+            "left_mm": _point_mm(row["left_x_m"], row["left_y_m"]),
+            "right_mm": _point_mm(row["right_x_m"], row["right_y_m"]),
+        }
+        client.put(json.dumps(frame), droppable=True)
 
     def _publish(self, text: str) -> None:
         """Send `text` to the display from any thread, in order."""
@@ -222,7 +238,16 @@ class DisplayHub(Broadcaster):
         self._publish(self._status_message(reason))
 
     def on_event(self, event: SessionEvent) -> None:
-        """The runner's events (after the LiveHub's: its buffers hold the round's profile)."""
+        """The runner's events (after the LiveHub's: its buffers hold the round's profile), on
+        the session's thread. It never raises: the display's trouble must not end a session
+        (a display that shows nothing is lost, and the session's watch pauses the robot)."""
+        try:
+            self._on_event(event)
+        except Exception:
+            self.errors += 1
+            log.exception("display event %s failed", type(event).__name__)
+
+    def _on_event(self, event: SessionEvent) -> None:
         if isinstance(event, RoundStarted):
             self._scene = json.dumps(self._scene_of(event))
             self._publish(self._scene)

@@ -145,6 +145,7 @@ function drawTask() {
   if (frame && state.map) {
     const drawn = { seq: frame.seq };
     for (const side of SIDES) {
+      if (!frame[`${side}_mm`]) continue; // no finite position: no cursor
       const p = px(frame[`${side}_mm`]);
       disc(p, SIZES.cursor + SIZES.cursorRing, PALETTE.text);
       disc(p, SIZES.cursor, PALETTE[side]);
