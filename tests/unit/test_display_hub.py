@@ -68,3 +68,42 @@ def test_the_listener_never_raises() -> None:
     hub.on_event(RoundStarted(round=0, of=2, phase="reach"))
     hub.on_event(RoundFinished(record=None, done=1, of=2))  # type: ignore[arg-type]
     assert hub.errors == 2
+
+
+def test_a_mirror_rounds_scene_shows_the_followers_mirrored_goal_and_the_field_zone() -> None:
+    from shapely.geometry import Polygon
+
+    from rehabarm import Subject, build_workspaces
+    from rehabarm.session.plan import plan_rounds
+    from rehabarm.session.protocol import Protocol
+
+    protocol = Protocol.from_mapping({
+        "name": "m", "display": {"show_workspace": True, "show_field": True},
+        "field": {"d0_mm": 60.0},
+        "phases": [{"name": "mirror", "rounds": 2, "task": "mirror_reach", "k": 0.08,
+                    "duration_s": 1.0, "targets_mm": [[-380.0, 180.0], [-250.0, 60.0]]}],
+    })  # fmt: skip
+    spaces = build_workspaces(Subject(height_mm=1765), Setup(), samples=20_000, seed=0)
+    plan = plan_rounds(protocol, spaces)
+    live = LiveHub(__version__, "sim")
+    hub = DisplayHub(Setup(), live, lambda: None)
+    sent: list[str] = []
+    hub._publish = sent.append  # type: ignore[method-assign]
+    live.begin(1, plan, 1, spaces)
+    hub.begin(1, protocol, spaces)
+    for index in (0, 1):
+        live.on_event(RoundStarted(round=index, of=2, phase="mirror"))
+        hub.on_event(RoundStarted(round=index, of=2, phase="mirror"))
+    first, second = (json.loads(t) for t in sent if json.loads(t)["type"] == "scene")
+    assert hub.errors == 0
+    assert first["task"] == "mirror_reach"
+    assert first["sides"]["left"]["goal_mm"] == [-250.0, 60.0]
+    assert first["sides"]["right"]["goal_mm"] == [250.0, 60.0]  # the mirror image, x -> -x
+    assert second["sides"]["left"]["goal_mm"] == [-380.0, 180.0]  # reaches alternate
+    assert second["sides"]["right"]["start_mm"] == [250.0, 60.0]
+    for side in ("left", "right"):
+        boundary = Polygon(first["sides"][side]["workspace_mm"])
+        zone = Polygon(first["sides"][side]["field_mm"])
+        assert boundary.area > zone.area > 0
+        # the zone's edge lies d0 inside the boundary
+        assert abs(boundary.exterior.distance(zone.exterior.interpolate(0.3, normalized=True)) - 60.0) < 1.0
