@@ -160,13 +160,13 @@ def test_a_robot_session_without_the_display_its_protocol_requires_is_refused(
             tmp_path, REACH.replace("required = false", "required = true"),
             "--setup", "bench.toml", "--device", f"udp://127.0.0.1:{port}",
         )  # fmt: skip
+        assert not (tmp_path / "s.db").exists(), "refused before the database"
         in_silico = session(tmp_path, REACH.replace("required = false", "required = true"))
     finally:
         stop_emulator(proc)
     assert done.returncode == 2, done.stderr
     assert "needs the subject's display on a robot (display.required)" in done.stderr
     assert "Traceback" not in done.stderr
-    assert not (tmp_path / "s.db").exists(), "refused before the database"
     assert in_silico.returncode == 0, in_silico.stderr  # in silico a session may run without one
 
 

@@ -46,7 +46,8 @@ def run(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
 @pytest.mark.slow
 def test_an_unusable_database_fails_before_the_robot_moves(tmp_path: Path) -> None:
     """A robot (a UDP socket here) hears nothing: the database is opened first."""
-    (tmp_path / "tiny.toml").write_text(TINY, encoding="utf-8")
+    no_display = TINY + "\n[display]\nrequired = false  # the socket has no subject to see one\n"
+    (tmp_path / "tiny.toml").write_text(no_display, encoding="utf-8")
     url = "postgresql+psycopg://nobody@127.0.0.1:1/x"
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as robot:
         robot.bind(("127.0.0.1", 0))

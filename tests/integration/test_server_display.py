@@ -141,7 +141,18 @@ def test_a_display_that_goes_during_a_round_pauses_the_session_within_its_limit(
         answer = c.post("/api/sessions/current/resume", headers=CSRF)
         assert answer.status_code == 409, answer.text
         assert "display" in answer.json()["detail"]
-        c.post("/api/sessions/current/stop", headers=CSRF)
+        # back and drawing: the therapist's resume goes on (the virtual subject let go)
+        with c.websocket_connect(DISPLAY) as again:
+            for _ in range(10):
+                again.send_text(json.dumps({"type": "ack", "seq": 0, "drawn_unix_s": time.time()}))
+                time.sleep(0.02)
+            answer = c.post("/api/sessions/current/resume", headers=CSRF)
+            assert answer.status_code == 200, answer.text
+            assert answer.json()["state"] == "running"
+            c.post("/api/sessions/current/stop", headers=CSRF)
+            while c.get("/api/sessions/current").json()["running"]:
+                again.send_text(json.dumps({"type": "ack", "seq": 0, "drawn_unix_s": time.time()}))
+                time.sleep(0.02)
         wait_ended(c)
         events = c.get(f"/api/sessions/{session_id}").json()["events"]
         pauses = [e for e in events if e["cause"] == "Pause"]

@@ -106,4 +106,5 @@ def test_a_mirror_rounds_scene_shows_the_followers_mirrored_goal_and_the_field_z
         zone = Polygon(first["sides"][side]["field_mm"])
         assert boundary.area > zone.area > 0
         # the zone's edge lies d0 inside the boundary
-        assert abs(boundary.exterior.distance(zone.exterior.interpolate(0.3, normalized=True)) - 60.0) < 1.0
+        edge = zone.exterior.interpolate(0.3, normalized=True)
+        assert abs(boundary.exterior.distance(edge) - 60.0) < 1.0

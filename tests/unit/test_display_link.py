@@ -15,6 +15,11 @@ from rehabarm.session.protocol import Protocol
 from rehabarm.session.recovery import Operator
 
 
+def _protocol(**display: object) -> Protocol:
+    phase = {"name": "r", "rounds": 1, "task": "reach", "k": 0.08, "duration_s": 1.0}
+    return Protocol.from_mapping({"name": "p", "display": display, "phases": [phase]})
+
+
 def test_a_display_is_lost_when_silent_past_the_timeout_or_gone() -> None:
     link = DisplayLink()
     assert link.lost(0.5, now_s=0.0) == "the subject's display disconnected"
@@ -42,7 +47,7 @@ def test_a_display_is_lost_when_silent_past_the_timeout_or_gone() -> None:
 def test_the_watch_pauses_once_until_a_resume_and_refuses_a_resume_while_gone() -> None:
     operator = Operator(present=True)
     link = DisplayLink()
-    watch = DisplayWatch(link, DisplaySettings(timeout_s=0.1), operator)
+    watch = DisplayWatch(link, _protocol(timeout_s=0.1), operator)
     assert watch.watch() is None
     assert watch.absent() is None
     link.connect("a")
@@ -64,17 +69,17 @@ def test_the_watch_pauses_once_until_a_resume_and_refuses_a_resume_while_gone() 
 
 
 def test_a_robot_needs_the_display_its_protocol_requires() -> None:
-    settings = DisplaySettings()
-    assert settings.required
-    watch = DisplayWatch(None, settings, Operator(present=True))
-    watch.check_start("p", in_silico=True)  # in silico a session may always run without one
-    with pytest.raises(Exception, match=r"needs the subject's display on a robot"):
-        watch.check_start("p", in_silico=False)
-    DisplayWatch(None, DisplaySettings(required=False), Operator(True)).check_start("p", False)
+    p = _protocol()
+    assert p.display.required
+    # in silico a session may always run without one
+    DisplayWatch(None, p, Operator(present=True), in_silico=True).check_start()
+    with pytest.raises(Exception, match=r"protocol 'p' needs the subject's display on a robot"):
+        DisplayWatch(None, p, Operator(present=True), in_silico=False).check_start()
+    DisplayWatch(None, _protocol(required=False), Operator(True), False).check_start()
     link = DisplayLink()
     link.connect("a")
     link.ack("a")
-    DisplayWatch(link, settings, Operator(True)).check_start("p", in_silico=False)
+    DisplayWatch(link, p, Operator(True), in_silico=False).check_start()
 
 
 def test_feedback_follows_finished_reaches_of_phases_that_are_not_assessments() -> None:

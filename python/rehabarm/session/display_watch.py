@@ -9,9 +9,10 @@ from collections.abc import Callable
 
 from rehabarm.control.loop import ControlLoop
 from rehabarm.errors import InputError, RehabarmError
-from rehabarm.session.display import DisplayLink, DisplaySettings
-from rehabarm.session.driver import DRAIN_S
+from rehabarm.session.display import DisplayLink
+from rehabarm.session.driver import DRAIN_S, LET_GO_ROUND
 from rehabarm.session.events import Countdown
+from rehabarm.session.protocol import Protocol
 from rehabarm.session.recovery import Operator
 
 __all__ = ["DisplayWatch"]
@@ -25,30 +26,39 @@ class DisplayWatch:
     ----------
     link : DisplayLink or None
         None: the session has no display (nothing is watched).
-    settings : DisplaySettings
-        The protocol's.
+    protocol : Protocol
+        Its ``[display]`` settings.
     operator : Operator
         Pauses the robot (source ``display``); its resumes re-arm the watch. Its
         ``resume_check`` is this watch's :meth:`absent`.
+    in_silico : bool
+        A simulated robot: after the display's pause its virtual subject lets go of the
+        handles, as a person does whose screen goes (the round is over for them), so that the
+        robot can be resumed; and a session may run without a display.
     """
 
     def __init__(
-        self, link: DisplayLink | None, settings: DisplaySettings, operator: Operator
+        self,
+        link: DisplayLink | None,
+        protocol: Protocol,
+        operator: Operator,
+        in_silico: bool = True,
     ) -> None:
-        self.link, self.settings, self.operator = link, settings, operator
+        self.link, self.settings, self.operator = link, protocol.display, operator
+        self.protocol, self.in_silico = protocol.name, in_silico
         self.seen = False  #: a display was connected during the session
         self._paused_at = -1  #: the operator's resumes when the display paused it (-1: never)
         self._feedback = False  #: the last round's knowledge of results is on the screen
         operator.resume_check = self.absent
 
-    def check_start(self, protocol: str, in_silico: bool) -> None:
+    def check_start(self) -> None:
         """InputError when, on a robot, the protocol requires a drawing display and none is."""
-        if in_silico or not self.settings.required:
+        if self.in_silico or not self.settings.required:
             return
         why = "no display is attached" if self.link is None else self.link.absent()
         if why is not None:
             raise InputError(
-                f"protocol {protocol!r} needs the subject's display on a robot "
+                f"protocol {self.protocol!r} needs the subject's display on a robot "
                 f"(display.required): {why}; open /display on the screen facing the subject, "
                 "or set display.required = false"
             )
@@ -112,4 +122,7 @@ class DisplayWatch:
             self.operator.command("pause", "display", why)
         except RehabarmError:  # refused or no loop: the robot already holds (a fault, a pause)
             return why
+        loop = self.operator.loop
+        if self.in_silico and loop is not None:
+            loop.begin_round(LET_GO_ROUND)
         return None

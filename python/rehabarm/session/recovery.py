@@ -192,6 +192,11 @@ class Operator:
         ]
 
     @property
+    def loop(self) -> ControlLoop | None:
+        """The session's loop (None before it exists and after it ends)."""
+        return self._loop
+
+    @property
     def stopped(self) -> bool:
         """Whether a stop was asked."""
         return self._stopped.is_set()

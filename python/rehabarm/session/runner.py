@@ -129,8 +129,8 @@ class SessionRunner:
         )
         self.listener = listener
         self.operator = Operator(present=opts.operator)
-        self.display = DisplayWatch(opts.display, self.protocol.display, self.operator)
-        self.display.check_start(self.protocol.name, self.in_silico)
+        self.display = DisplayWatch(opts.display, self.protocol, self.operator, self.in_silico)
+        self.display.check_start()
         self.loop: ControlLoop | None = None  #: the running loop
         self.rounds = plan_rounds(self.protocol, self.workspaces)
         self.affected_side = None if subject.affected_side == "none" else subject.affected_side
