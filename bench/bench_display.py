@@ -153,17 +153,7 @@ def stop(process: subprocess.Popen[bytes]) -> None:
 
 
 def stats(latency_ms: Any, seconds: float) -> dict[str, float]:
-    lat = np.asarray(latency_ms, dtype=float)
-    if lat.size < 10:
-        raise SystemExit(f"only {lat.size} frames drawn in {seconds:g} s: is the session live?")
-    return {
-        "frames": int(lat.size),
-        "frames_per_s": lat.size / seconds,
-        "median_ms": float(np.median(lat)),
-        "p99_ms": float(np.percentile(lat, 99)),
-        "max_ms": float(lat.max()),
-        "min_ms": float(lat.min()),
-    }
+    return bench_live.latency_stats(latency_ms, seconds, "drawn")
 
 
 def server_style(latency_ms: list[float]) -> tuple[float, float]:

@@ -145,11 +145,11 @@ def process_cpu_s(pid: int) -> float:
         return float("nan")
 
 
-def summary(samples: dict[str, Any], seconds: float) -> dict[str, float]:
-    lat = np.asarray(samples["latency_ms"], dtype=float)
-    server = np.asarray(samples["server_ms"], dtype=float)
+def latency_stats(latency_ms: Any, seconds: float, what: str = "arrived") -> dict[str, float]:
+    """Frames, frames a second, median, p99, max and min [ms] of `latency_ms` over `seconds`."""
+    lat = np.asarray(latency_ms, dtype=float)
     if lat.size < 10:
-        raise SystemExit(f"only {lat.size} frames arrived in {seconds} s: is the session live?")
+        raise SystemExit(f"only {lat.size} frames {what} in {seconds:g} s: is the session live?")
     return {
         "frames": int(lat.size),
         "frames_per_s": lat.size / seconds,
@@ -157,6 +157,13 @@ def summary(samples: dict[str, Any], seconds: float) -> dict[str, float]:
         "p99_ms": float(np.percentile(lat, 99)),
         "max_ms": float(lat.max()),
         "min_ms": float(lat.min()),
+    }
+
+
+def summary(samples: dict[str, Any], seconds: float) -> dict[str, float]:
+    server = np.asarray(samples["server_ms"], dtype=float)
+    return {
+        **latency_stats(samples["latency_ms"], seconds),
         "server_median_ms": float(np.median(server)),  # tick -> sent, inside the server
     }
 
