@@ -181,6 +181,10 @@ def test_the_display_needs_the_token_and_names_a_session_it_cannot_show(
         page.screenshot(path=ARTIFACTS / "display-refused.png")
         page.goto(base + "/display")  # the cookie is kept
         _wait_screen(page, "waiting")
+        page.dblclick("canvas")  # full screen on the subject's monitor, and back
+        page.wait_for_function("document.fullscreenElement !== null", timeout=5000)
+        page.keyboard.press("f")
+        page.wait_for_function("document.fullscreenElement === null", timeout=5000)
         page.context.close()
     assert not errors, f"JavaScript errors in the page: {errors}"
 

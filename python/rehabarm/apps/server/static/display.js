@@ -271,5 +271,13 @@ function tick() {
   requestAnimationFrame(tick);
 }
 
+// Full screen on the subject's monitor: a double-click or the F key (a browser allows it only
+// on a user's gesture), again to leave.
+function toggleFullscreen() {
+  if (document.fullscreenElement) document.exitFullscreen().catch(() => {});
+  else document.documentElement.requestFullscreen().catch(() => {});
+}
+addEventListener("dblclick", toggleFullscreen);
+addEventListener("keydown", (event) => { if (event.key === "f" || event.key === "F") toggleFullscreen(); });
 addEventListener("resize", resize);
 loadStrings().finally(() => { connect(); requestAnimationFrame(tick); });
