@@ -11,6 +11,8 @@ from typing import Any
 import pyarrow as pa
 
 from rehabarm import __version__
+from rehabarm.model.bench import Setup
+from rehabarm.model.subject import Subject
 from rehabarm.session.driver import Columns, Faults, Timings
 from rehabarm.session.events import (
     EventRecorded,
@@ -156,9 +158,9 @@ class Journal:
 def open_session(
     store: Any,
     name: str,
-    subject: Any,
+    subject: Subject,
     subject_id: int | None,
-    setup: Any,
+    setup: Setup,
     protocol: str,
     protocol_text: str,
     config: dict[str, Any],

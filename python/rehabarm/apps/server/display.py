@@ -193,9 +193,8 @@ class DisplayHub(Broadcaster):
         self._seq += 1
         tick_unix_s = float(row["tick_monotonic_s"]) + time.time() - time.monotonic()
         self._sent[self._seq] = tick_unix_s
-        if len(self._sent) > 256:  # unacknowledged frames are forgotten
-            for seq in sorted(self._sent)[:-256]:
-                del self._sent[seq]
+        if len(self._sent) > 256:  # the oldest unacknowledged frame is forgotten (seq order)
+            del self._sent[next(iter(self._sent))]
         code = int(row["state"])
         frame = {
             "type": "frame",

@@ -137,8 +137,5 @@ class DisplayServer:
         return loop.latest() if loop is not None else None
 
     def _known(self, session_id: int) -> str | None:
-        if self.display.session_id is None:
-            return f"session {session_id} is not the one this command runs"
-        return f"session {session_id} is not the one this command runs (it runs session " + (
-            f"{self.display.session_id})"
-        )
+        """Why session `session_id` cannot be shown: this command runs only its own."""
+        return f"session {session_id} is not the one this command runs"
